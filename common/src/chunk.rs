@@ -1,0 +1,446 @@
+//! The EXR chunk codec: a tile histogram as a valid OpenEXR file, and its strict decoder.
+//!
+//! Layout (see DESIGN.md section 4):
+//! - one part per time-bin shard, named `bins_FIRST-LAST`;
+//! - display window = the full frame, data window = the tile's rectangle;
+//! - channels `tNNNN.R`, `tNNNN.G`, `tNNNN.B` per bin (absolute bin index,
+//!   zero-padded to at least 4 digits), 32-bit float, ZIP compression;
+//! - values are sums of sample contributions (divide by the job's total
+//!   samples per pixel for radiance);
+//! - header attributes `lux.job`, `lux.unit`, `lux.sampleStart`,
+//!   `lux.sampleCount`, `lux.bins`, `lux.dropped` (all parts) and
+//!   `lux.firstBin`, `lux.binCount` (per part), as text.
+//!
+//! Decoding checks every one of these against what the receiver expects and
+//! answers a typed [`ChunkError`]; it never panics and never returns partial data.
+
+use crate::histogram::TileHistogram;
+use crate::job::{TileRect, Unit};
+use exr::prelude::*;
+use std::collections::HashMap;
+use std::io::Cursor;
+use std::result::Result;
+
+/// Everything a chunk's headers say; what the encoder writes and the decoder checks.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ChunkInfo {
+    pub job_id: String,
+    pub unit: Unit,
+    pub frame_width: u32,
+    pub frame_height: u32,
+    /// The job's total bin count; the chunk carries all of them.
+    pub bins: u32,
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ChunkError {
+    #[error("not a readable OpenEXR file: {0}")]
+    Malformed(String),
+    #[error("unsupported EXR layout: {0}")]
+    Unsupported(String),
+    #[error("compression {0} is lossy; chunks must use a lossless one (none, RLE, ZIP, ZIPS, PIZ)")]
+    LossyCompression(String),
+    #[error("display window {found} does not match the {expected_width}×{expected_height} frame")]
+    DisplayWindow {
+        found: String,
+        expected_width: u32,
+        expected_height: u32,
+    },
+    #[error("data window {found} does not match the unit's tile {expected:?}")]
+    DataWindow { found: String, expected: TileRect },
+    #[error("attribute {name}: missing")]
+    MissingAttribute { name: String },
+    #[error("attribute {name}: expected {expected}, found {found}")]
+    AttributeMismatch {
+        name: String,
+        expected: String,
+        found: String,
+    },
+    #[error("channel {0} is missing")]
+    MissingChannel(String),
+    #[error("channel {0} is not expected in this chunk")]
+    UnexpectedChannel(String),
+    #[error("channel {channel} holds {found} samples; chunks use 32-bit float")]
+    ChannelType { channel: String, found: String },
+    #[error("the parts' bin ranges do not cover bins 0..{bins} exactly once")]
+    ShardCoverage { bins: u32 },
+    #[error("channel {channel} at pixel ({x}, {y}) is not finite")]
+    NonFinite { channel: String, x: u32, y: u32 },
+    #[error("channel {channel} at pixel ({x}, {y}) is negative ({value})")]
+    Negative {
+        channel: String,
+        x: u32,
+        y: u32,
+        value: f32,
+    },
+    #[error("value {value} at tile pixel ({x}, {y}) bin {bin} does not fit a 32-bit float")]
+    NotRepresentable {
+        value: f64,
+        x: u32,
+        y: u32,
+        bin: u32,
+    },
+    #[error("shard size must be ≥ 1 bin")]
+    ZeroShard,
+}
+
+/// Digits of the bin number in channel names.
+fn bin_digits(bins: u32) -> usize {
+    bins.saturating_sub(1).to_string().len().max(4)
+}
+
+/// Channel name of bin `k`, colour channel `c` (0 = R, 1 = G, 2 = B).
+pub fn channel_name(bins: u32, k: u32, c: usize) -> String {
+    format!(
+        "t{k:0width$}.{}",
+        ["R", "G", "B"][c],
+        width = bin_digits(bins)
+    )
+}
+
+const ATTR_JOB: &str = "lux.job";
+const ATTR_UNIT: &str = "lux.unit";
+const ATTR_SAMPLE_START: &str = "lux.sampleStart";
+const ATTR_SAMPLE_COUNT: &str = "lux.sampleCount";
+const ATTR_BINS: &str = "lux.bins";
+const ATTR_DROPPED: &str = "lux.dropped";
+const ATTR_FIRST_BIN: &str = "lux.firstBin";
+const ATTR_BIN_COUNT: &str = "lux.binCount";
+
+fn text(s: impl ToString) -> AttributeValue {
+    AttributeValue::Text(Text::from(s.to_string().as_str()))
+}
+
+/// Encodes `hist` (which must be the unit's tile with `info.bins` bins) as an
+/// OpenEXR file with one part per `shard_bins` bins.
+pub fn encode_chunk(
+    hist: &TileHistogram,
+    info: &ChunkInfo,
+    shard_bins: u32,
+) -> Result<Vec<u8>, ChunkError> {
+    if shard_bins == 0 {
+        return Err(ChunkError::ZeroShard);
+    }
+    let rect = hist.rect();
+    assert_eq!(rect, info.unit.tile, "histogram is not the unit's tile");
+    assert_eq!(
+        hist.bins(),
+        info.bins,
+        "histogram bin count differs from the job's"
+    );
+    let bins = info.bins;
+    let pixels = rect.pixel_count();
+
+    let mut shared = ImageAttributes::new(IntegerBounds::new(
+        (0, 0),
+        (info.frame_width as usize, info.frame_height as usize),
+    ));
+    shared
+        .other
+        .insert(Text::from(ATTR_JOB), text(&info.job_id));
+    shared
+        .other
+        .insert(Text::from(ATTR_UNIT), text(info.unit.index));
+    shared
+        .other
+        .insert(Text::from(ATTR_SAMPLE_START), text(info.unit.samples.start));
+    shared
+        .other
+        .insert(Text::from(ATTR_SAMPLE_COUNT), text(info.unit.samples.count));
+    shared.other.insert(Text::from(ATTR_BINS), text(bins));
+    shared
+        .other
+        .insert(Text::from(ATTR_DROPPED), text(hist.dropped));
+
+    let encoding = Encoding {
+        compression: Compression::ZIP16,
+        blocks: Blocks::ScanLines,
+        line_order: LineOrder::Increasing,
+    };
+    let mut layers = Vec::new();
+    let mut first = 0u32;
+    while first < bins {
+        let count = shard_bins.min(bins - first);
+        let mut channels = Vec::with_capacity(count as usize * 3);
+        for k in first..first + count {
+            for c in 0..3 {
+                let mut samples = Vec::with_capacity(pixels);
+                for (i, px) in hist.data().chunks_exact(hist.pixel_stride()).enumerate() {
+                    let v = px[k as usize * 3 + c];
+                    let f = v as f32;
+                    if !f.is_finite() {
+                        let (x, y) = (
+                            (i % rect.width as usize) as u32,
+                            (i / rect.width as usize) as u32,
+                        );
+                        return Err(ChunkError::NotRepresentable {
+                            value: v,
+                            x,
+                            y,
+                            bin: k,
+                        });
+                    }
+                    samples.push(f);
+                }
+                channels.push(AnyChannel::new(
+                    channel_name(bins, k, c).as_str(),
+                    FlatSamples::F32(samples),
+                ));
+            }
+        }
+        let mut attributes =
+            LayerAttributes::named(format!("bins_{first}-{}", first + count - 1).as_str());
+        attributes.layer_position = Vec2(rect.x0 as i32, rect.y0 as i32);
+        attributes
+            .other
+            .insert(Text::from(ATTR_FIRST_BIN), text(first));
+        attributes
+            .other
+            .insert(Text::from(ATTR_BIN_COUNT), text(count));
+        layers.push(Layer::new(
+            (rect.width as usize, rect.height as usize),
+            attributes,
+            encoding,
+            AnyChannels::sort(channels.into()),
+        ));
+        first += count;
+    }
+    let image = Image::from_layers(shared, layers);
+    let mut out = Cursor::new(Vec::new());
+    image
+        .write()
+        .to_buffered(&mut out)
+        .map_err(|e| ChunkError::Malformed(format!("encoding failed: {e}")))?;
+    Ok(out.into_inner())
+}
+
+/// A decoded chunk.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DecodedChunk {
+    pub histogram: TileHistogram,
+}
+
+/// Decodes and checks a chunk against what the receiver expects.
+pub fn decode_chunk(bytes: &[u8], expected: &ChunkInfo) -> Result<DecodedChunk, ChunkError> {
+    // The exr crate reports malformed input as errors; the catch is a second
+    // line of defence, since a decoder that panics on hostile bytes would take
+    // its caller down with it.
+    match std::panic::catch_unwind(|| decode_unguarded(bytes, expected)) {
+        Ok(result) => result,
+        Err(_) => Err(ChunkError::Malformed(
+            "the EXR decoder failed on this input".into(),
+        )),
+    }
+}
+
+fn decode_unguarded(bytes: &[u8], expected: &ChunkInfo) -> Result<DecodedChunk, ChunkError> {
+    let malformed = |e: exr::error::Error| ChunkError::Malformed(e.to_string());
+    // Headers first: nothing is decompressed until they match the expectation.
+    let meta =
+        exr::meta::MetaData::read_from_buffered(Cursor::new(bytes), true).map_err(malformed)?;
+    let tile = expected.unit.tile;
+    let bins = expected.bins;
+    let mut parts: Vec<(u32, u32)> = Vec::new();
+    for header in meta.headers.iter() {
+        if header.deep {
+            return Err(ChunkError::Unsupported("deep data".into()));
+        }
+        if header.compression.may_loose_data() {
+            return Err(ChunkError::LossyCompression(format!(
+                "{:?}",
+                header.compression
+            )));
+        }
+        if let exr::meta::BlockDescription::Tiles(t) = header.blocks {
+            if t.level_mode != exr::meta::attribute::LevelMode::Singular {
+                return Err(ChunkError::Unsupported("mip or rip maps".into()));
+            }
+        }
+        let display = header.shared_attributes.display_window;
+        if display.position != Vec2(0, 0)
+            || display.size
+                != Vec2(
+                    expected.frame_width as usize,
+                    expected.frame_height as usize,
+                )
+        {
+            return Err(ChunkError::DisplayWindow {
+                found: format!("{:?} + {:?}", display.position, display.size),
+                expected_width: expected.frame_width,
+                expected_height: expected.frame_height,
+            });
+        }
+        let pos = header.own_attributes.layer_position;
+        let size = header.layer_size;
+        if pos != Vec2(tile.x0 as i32, tile.y0 as i32)
+            || size != Vec2(tile.width as usize, tile.height as usize)
+        {
+            return Err(ChunkError::DataWindow {
+                found: format!("origin {pos:?} size {size:?}"),
+                expected: tile,
+            });
+        }
+        let shared = &header.shared_attributes.other;
+        check_attr(shared, ATTR_JOB, &expected.job_id)?;
+        check_attr(shared, ATTR_UNIT, &expected.unit.index.to_string())?;
+        check_attr(
+            shared,
+            ATTR_SAMPLE_START,
+            &expected.unit.samples.start.to_string(),
+        )?;
+        check_attr(
+            shared,
+            ATTR_SAMPLE_COUNT,
+            &expected.unit.samples.count.to_string(),
+        )?;
+        check_attr(shared, ATTR_BINS, &bins.to_string())?;
+        get_u64(shared, ATTR_DROPPED)?;
+        let own = &header.own_attributes.other;
+        let first = get_u64(own, ATTR_FIRST_BIN)?;
+        let count = get_u64(own, ATTR_BIN_COUNT)?;
+        if count == 0 || first + count > bins as u64 {
+            return Err(ChunkError::ShardCoverage { bins });
+        }
+        let (first, count) = (first as u32, count as u32);
+        let mut wanted: HashMap<String, ()> = HashMap::with_capacity(count as usize * 3);
+        for k in first..first + count {
+            for c in 0..3 {
+                wanted.insert(channel_name(bins, k, c), ());
+            }
+        }
+        for ch in header.channels.list.iter() {
+            let name = ch.name.to_string();
+            if wanted.remove(&name).is_none() {
+                return Err(ChunkError::UnexpectedChannel(name));
+            }
+            if ch.sample_type != SampleType::F32 {
+                return Err(ChunkError::ChannelType {
+                    channel: name,
+                    found: format!("{:?}", ch.sample_type),
+                });
+            }
+            if ch.sampling != Vec2(1, 1) {
+                return Err(ChunkError::Unsupported(format!(
+                    "subsampled channel {name}"
+                )));
+            }
+        }
+        if let Some(missing) = wanted.into_keys().min() {
+            return Err(ChunkError::MissingChannel(missing));
+        }
+        parts.push((first, count));
+    }
+    parts.sort_unstable();
+    let mut next = 0;
+    for (first, count) in &parts {
+        if *first != next {
+            return Err(ChunkError::ShardCoverage { bins });
+        }
+        next = first + count;
+    }
+    if next != bins {
+        return Err(ChunkError::ShardCoverage { bins });
+    }
+    let dropped = get_u64(&meta.headers[0].shared_attributes.other, ATTR_DROPPED)?;
+
+    let image = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .all_layers()
+        .all_attributes()
+        .pedantic()
+        .from_buffered(Cursor::new(bytes))
+        .map_err(malformed)?;
+
+    let mut hist = TileHistogram::new(tile, bins);
+    let stride = hist.pixel_stride();
+    let width = tile.width as usize;
+    for layer in image.layer_data.iter() {
+        for channel in layer.channel_data.list.iter() {
+            let name = channel.name.to_string();
+            let (k, c) = parse_channel(&name, bins)
+                .ok_or_else(|| ChunkError::UnexpectedChannel(name.clone()))?;
+            let FlatSamples::F32(samples) = &channel.sample_data else {
+                return Err(ChunkError::ChannelType {
+                    channel: name,
+                    found: "non-f32".into(),
+                });
+            };
+            if samples.len() != tile.pixel_count() {
+                return Err(ChunkError::Malformed(format!(
+                    "channel {name} has {} samples",
+                    samples.len()
+                )));
+            }
+            let data = hist.data_mut();
+            for (i, &v) in samples.iter().enumerate() {
+                let (x, y) = ((i % width) as u32, (i / width) as u32);
+                if !v.is_finite() {
+                    return Err(ChunkError::NonFinite {
+                        channel: name,
+                        x,
+                        y,
+                    });
+                }
+                if v < 0.0 {
+                    return Err(ChunkError::Negative {
+                        channel: name,
+                        x,
+                        y,
+                        value: v,
+                    });
+                }
+                data[i * stride + k as usize * 3 + c] = v as f64;
+            }
+        }
+    }
+    hist.dropped = dropped;
+    Ok(DecodedChunk { histogram: hist })
+}
+
+fn parse_channel(name: &str, bins: u32) -> Option<(u32, usize)> {
+    let rest = name.strip_prefix('t')?;
+    let (num, colour) = rest.split_once('.')?;
+    let k: u32 = num.parse().ok()?;
+    let c = ["R", "G", "B"].iter().position(|x| *x == colour)?;
+    (k < bins && channel_name(bins, k, c) == name).then_some((k, c))
+}
+
+fn attr_text(map: &HashMap<Text, AttributeValue>, name: &str) -> Result<String, ChunkError> {
+    match map.get(&Text::from(name)) {
+        Some(AttributeValue::Text(t)) => Ok(t.to_string()),
+        Some(other) => Err(ChunkError::AttributeMismatch {
+            name: name.into(),
+            expected: "a text attribute".into(),
+            found: format!("{other:?}"),
+        }),
+        None => Err(ChunkError::MissingAttribute { name: name.into() }),
+    }
+}
+
+fn check_attr(
+    map: &HashMap<Text, AttributeValue>,
+    name: &str,
+    expected: &str,
+) -> Result<(), ChunkError> {
+    let found = attr_text(map, name)?;
+    if found == expected {
+        Ok(())
+    } else {
+        Err(ChunkError::AttributeMismatch {
+            name: name.into(),
+            expected: expected.into(),
+            found,
+        })
+    }
+}
+
+fn get_u64(map: &HashMap<Text, AttributeValue>, name: &str) -> Result<u64, ChunkError> {
+    let found = attr_text(map, name)?;
+    found.parse().map_err(|_| ChunkError::AttributeMismatch {
+        name: name.into(),
+        expected: "a non-negative integer".into(),
+        found,
+    })
+}

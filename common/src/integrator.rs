@@ -1,0 +1,158 @@
+//! The path integrator: one camera path, its contributions and their optical path lengths.
+//!
+//! A path is traced from the camera pinhole. Each time it delivers light it
+//! calls `deposit(optical_length_m, radiance)`, where the length runs from the
+//! pinhole to the emitter surface (the camera segment included, each segment
+//! times the refractive index it travels through). The caller turns lengths
+//! into arrival times and bins; the integrator knows nothing about time bins.
+
+use crate::material::{Lobe, Material, Rgb, ShadingPoint};
+use crate::ray::Ray;
+use crate::sampler::SampleStream;
+use crate::sampling::power_heuristic;
+use crate::scene::Scene;
+use glam::DVec3;
+use serde::{Deserialize, Serialize};
+
+/// How light is found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Estimator {
+    /// Only paths that hit an emitter by BSDF sampling count (the seed's
+    /// estimator; a baseline).
+    Brute,
+    /// Next-event estimation: at every diffuse vertex a shadow ray to a point
+    /// sampled on an emitter, combined with BSDF-sampled emitter hits by
+    /// multiple importance sampling (power heuristic).
+    #[default]
+    Nee,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PathSettings {
+    pub estimator: Estimator,
+    /// Maximum number of segments from the camera; light is collected from
+    /// paths of up to `max_depth − 1` bounces.
+    pub max_depth: u32,
+    /// Russian roulette applies to continuations after bounce k for k greater than this.
+    pub russian_roulette_after: u32,
+}
+
+/// What one path did, beyond its deposits.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct PathOutcome {
+    /// Contributions that were NaN or infinite and were dropped.
+    pub dropped: u32,
+}
+
+/// Traces one camera path starting with `primary`.
+#[inline]
+pub fn trace_path(
+    scene: &Scene,
+    primary: Ray,
+    stream: &mut SampleStream,
+    settings: &PathSettings,
+    mut deposit: impl FnMut(f64, Rgb),
+) -> PathOutcome {
+    let mut outcome = PathOutcome::default();
+    let mut emit = |length_m: f64, radiance: Rgb| {
+        if radiance.is_finite() && length_m.is_finite() {
+            if radiance != DVec3::ZERO {
+                deposit(length_m, radiance);
+            }
+        } else {
+            outcome.dropped += 1;
+        }
+    };
+    let nee = settings.estimator == Estimator::Nee;
+    let light_count = scene.lights().len();
+    let light_select_pdf = if light_count > 0 {
+        1.0 / light_count as f64
+    } else {
+        0.0
+    };
+
+    let mut ray = primary;
+    let mut beta = DVec3::ONE;
+    let mut length_m = 0.0_f64;
+    let mut medium_ior = 1.0_f64;
+    // State of the previous vertex, for MIS on emitter hits.
+    let mut prev_lobe = Lobe::Specular; // the camera is a delta "lobe"
+    let mut prev_pdf = 0.0_f64;
+    let mut prev_point = ray.origin;
+
+    for depth in 1..=settings.max_depth {
+        let Some(hit) = scene.intersect(&ray, f64::INFINITY) else {
+            break; // no environment light
+        };
+        length_m += hit.hit.t_m * medium_ior;
+        let object = &scene.objects()[hit.object as usize];
+
+        if let Material::Emitter { radiance } = object.material {
+            if hit.hit.normal.dot(ray.dir) < 0.0 {
+                let weight = if !nee || prev_lobe == Lobe::Specular {
+                    1.0
+                } else {
+                    let pdf_light =
+                        object.shape.pdf_toward(prev_point, ray.dir, &hit.hit) * light_select_pdf;
+                    power_heuristic(prev_pdf, pdf_light)
+                };
+                emit(length_m, beta * radiance * weight);
+            }
+            break; // emitters absorb
+        }
+        if depth == settings.max_depth {
+            break;
+        }
+
+        let sp = ShadingPoint {
+            wo: -ray.dir,
+            normal: hit.hit.normal,
+        };
+        let point = hit.hit.point;
+
+        if nee && light_count > 0 && object.material.has_diffuse_lobe() {
+            let pick = ((stream.next_f64() * light_count as f64) as usize).min(light_count - 1);
+            let u = stream.next_2d();
+            let light = &scene.objects()[scene.lights()[pick] as usize];
+            if let (Material::Emitter { radiance }, Some(ls)) =
+                (&light.material, light.shape.sample_toward(point, u))
+            {
+                let eval = object.material.eval(&sp, ls.wi);
+                if eval.pdf > 0.0 && ls.normal.dot(ls.wi) < 0.0 {
+                    let shadow = Ray::spawn(point, hit.hit.normal, ls.wi);
+                    let t_max = ls.distance_m * (1.0 - 1e-9) - (shadow.origin - point).length();
+                    if !scene.occluded(&shadow, t_max) {
+                        let pdf_light = ls.pdf * light_select_pdf;
+                        let weight = power_heuristic(pdf_light, eval.pdf) / pdf_light;
+                        emit(
+                            length_m + ls.distance_m * medium_ior,
+                            beta * eval.f_cos * *radiance * weight,
+                        );
+                    }
+                }
+            }
+        }
+
+        let Some(bs) = object.material.sample(&sp, stream) else {
+            break;
+        };
+        beta *= bs.weight;
+        if depth > settings.russian_roulette_after {
+            let q = beta.max_element().min(0.95);
+            if !(stream.next_f64() < q) {
+                break;
+            }
+            beta /= q;
+        }
+        if beta == DVec3::ZERO {
+            break;
+        }
+        prev_lobe = bs.lobe;
+        prev_pdf = bs.pdf;
+        prev_point = point;
+        medium_ior = bs.medium_ior;
+        ray = Ray::spawn(point, hit.hit.normal, bs.wi);
+    }
+    outcome
+}

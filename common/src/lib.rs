@@ -1,0 +1,28 @@
+//! Lux Aurumque's core: everything a worker needs to trace one unit of a
+//! transient render, and nothing async.
+//!
+//! The pieces, in the order light meets them: a validated [`scene::Scene`]
+//! (shapes, materials, camera), render [`settings::RenderSettings`] (time
+//! bins, pulse, estimator), a deterministic [`sampler::SampleStream`] per
+//! (seed, pixel, sample), the path [`integrator`], the per-tile
+//! [`histogram::TileHistogram`] it deposits into, and the
+//! [`chunk`] codec that carries a histogram as an OpenEXR file.
+//! [`render::render_unit`] ties them together for one [`job::Unit`].
+
+pub mod camera;
+pub mod chunk;
+pub mod histogram;
+pub mod integrator;
+pub mod job;
+pub mod material;
+pub mod pulse;
+pub mod ray;
+pub mod render;
+pub mod sampler;
+pub mod sampling;
+pub mod scene;
+pub mod settings;
+pub mod shape;
+
+/// Speed of light in vacuum, metres per second (exact, by definition of the metre).
+pub const SPEED_OF_LIGHT_M_PER_S: f64 = 299_792_458.0;

@@ -1,0 +1,160 @@
+//! Rendering one unit: every pixel of a tile, a range of samples each, on all cores.
+
+use crate::histogram::TileHistogram;
+use crate::integrator::trace_path;
+use crate::job::{TileRect, Unit};
+use crate::pulse::arrival_s;
+use crate::sampler::SampleStream;
+use crate::scene::Scene;
+use crate::settings::RenderSettings;
+use rayon::prelude::*;
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RenderError {
+    #[error("unit {unit}: tile {tile:?} is not inside the {width}×{height} frame")]
+    TileOutsideFrame {
+        unit: u32,
+        tile: TileRect,
+        width: u32,
+        height: u32,
+    },
+    #[error("unit {unit}: samples {start}..{end} exceed the job's {spp} samples per pixel")]
+    SamplesOutOfRange {
+        unit: u32,
+        start: u64,
+        end: u64,
+        spp: u64,
+    },
+}
+
+fn check_unit(settings: &RenderSettings, unit: &Unit) -> Result<(), RenderError> {
+    let t = unit.tile;
+    let (w, h) = (settings.width(), settings.height());
+    if t.width == 0
+        || t.height == 0
+        || t.x0 as u64 + t.width as u64 > w as u64
+        || t.y0 as u64 + t.height as u64 > h as u64
+    {
+        return Err(RenderError::TileOutsideFrame {
+            unit: unit.index,
+            tile: t,
+            width: w,
+            height: h,
+        });
+    }
+    let s = unit.samples;
+    if s.count == 0
+        || s.start
+            .checked_add(s.count)
+            .is_none_or(|end| end > settings.spp())
+    {
+        return Err(RenderError::SamplesOutOfRange {
+            unit: unit.index,
+            start: s.start,
+            end: s.start.saturating_add(s.count),
+            spp: settings.spp(),
+        });
+    }
+    Ok(())
+}
+
+/// Traces `unit` and returns its tile histogram (sums, not means). Rows of
+/// the tile run in parallel on rayon's pool; each pixel's samples run in
+/// order, so the result is bit-identical whatever the thread count.
+pub fn render_unit(
+    scene: &Scene,
+    settings: &RenderSettings,
+    unit: &Unit,
+) -> Result<TileHistogram, RenderError> {
+    check_unit(settings, unit)?;
+    let tile = unit.tile;
+    let mut hist = TileHistogram::new(tile, settings.bins().count());
+    let row_len = tile.width as usize * hist.pixel_stride();
+    let stride = hist.pixel_stride();
+    let dropped: u64 = hist
+        .data_mut()
+        .par_chunks_mut(row_len)
+        .enumerate()
+        .map(|(row, data)| {
+            let mut dropped = 0u64;
+            for (col, px) in data.chunks_exact_mut(stride).enumerate() {
+                dropped += trace_pixel(
+                    scene,
+                    settings,
+                    unit,
+                    tile.x0 + col as u32,
+                    tile.y0 + row as u32,
+                    |length_m, radiance| {
+                        settings
+                            .pulse()
+                            .spread(settings.bins(), arrival_s(length_m), |k, w| {
+                                let v = &mut px[k as usize * 3..k as usize * 3 + 3];
+                                v[0] += radiance.x * w;
+                                v[1] += radiance.y * w;
+                                v[2] += radiance.z * w;
+                            });
+                    },
+                );
+            }
+            dropped
+        })
+        .sum();
+    hist.dropped = dropped;
+    Ok(hist)
+}
+
+/// Steady-state sums of one unit, per pixel RGB (row-major in the tile):
+/// the same paths as [`render_unit`] with no time binning. The reference
+/// for energy conservation and for the steady images.
+pub fn render_unit_steady(
+    scene: &Scene,
+    settings: &RenderSettings,
+    unit: &Unit,
+) -> Result<Vec<[f64; 3]>, RenderError> {
+    check_unit(settings, unit)?;
+    let tile = unit.tile;
+    let mut out = vec![[0.0; 3]; tile.pixel_count()];
+    out.par_chunks_mut(tile.width as usize)
+        .enumerate()
+        .for_each(|(row, data)| {
+            for (col, px) in data.iter_mut().enumerate() {
+                trace_pixel(
+                    scene,
+                    settings,
+                    unit,
+                    tile.x0 + col as u32,
+                    tile.y0 + row as u32,
+                    |_, radiance| {
+                        px[0] += radiance.x;
+                        px[1] += radiance.y;
+                        px[2] += radiance.z;
+                    },
+                );
+            }
+        });
+    Ok(out)
+}
+
+/// All of the unit's samples of frame pixel (x, y); returns the dropped count.
+#[inline]
+fn trace_pixel(
+    scene: &Scene,
+    settings: &RenderSettings,
+    unit: &Unit,
+    x: u32,
+    y: u32,
+    mut deposit: impl FnMut(f64, glam::DVec3),
+) -> u64 {
+    let (w, h) = (settings.width() as f64, settings.height() as f64);
+    let camera = scene.camera(w / h);
+    let pixel_index = y as u64 * settings.width() as u64 + x as u64;
+    let mut dropped = 0;
+    for sample in unit.samples.start..unit.samples.end() {
+        let mut stream = SampleStream::new(settings.seed(), pixel_index, sample);
+        let jitter = stream.next_2d();
+        let ray = camera.ray((x as f64 + jitter.x) / w, (y as f64 + jitter.y) / h);
+        dropped +=
+            trace_path(scene, ray, &mut stream, settings.path(), &mut deposit).dropped as u64;
+    }
+    dropped
+}

@@ -1,0 +1,308 @@
+//! Render settings: the user-facing spec (serde, CLI) and its validated form.
+
+use crate::integrator::{Estimator, PathSettings};
+use crate::pulse::{Pulse, TimeBins};
+use serde::{Deserialize, Serialize};
+
+/// A settings field that failed validation: `field: reason`.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{field}: {reason}")]
+pub struct SettingsError {
+    pub field: &'static str,
+    pub reason: String,
+}
+
+/// The pulse's temporal profile, as named in settings.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum PulseShape {
+    #[default]
+    Gaussian,
+    Delta,
+    Box,
+}
+
+/// Render settings as written by a user (JSON or CLI flags). Every field
+/// has the seed's default. Times are picoseconds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RenderSettingsSpec {
+    pub width: u32,
+    pub height: u32,
+    /// Samples (camera paths) per pixel.
+    pub spp: u64,
+    pub bins: u32,
+    pub dt_ps: f64,
+    pub t0_ps: f64,
+    /// Standard deviation of the pulse. For the box pulse the box's width is
+    /// σ·√12 (the uniform distribution with that standard deviation); 0 is a
+    /// delta pulse whatever the shape.
+    pub sigma_ps: f64,
+    pub pulse: PulseShape,
+    pub estimator: Estimator,
+    /// Maximum path segments from the camera (max_depth − 1 bounces).
+    pub max_depth: u32,
+    pub seed: u64,
+}
+
+impl Default for RenderSettingsSpec {
+    fn default() -> Self {
+        RenderSettingsSpec {
+            width: 640,
+            height: 480,
+            spp: 256,
+            bins: 200,
+            dt_ps: 40.0,
+            t0_ps: 0.0,
+            sigma_ps: 50.0,
+            pulse: PulseShape::Gaussian,
+            estimator: Estimator::Nee,
+            max_depth: 8,
+            seed: 1,
+        }
+    }
+}
+
+/// Largest accepted image edge, pixels.
+pub const MAX_IMAGE_EDGE: u32 = 65_536;
+/// Largest accepted bin count.
+pub const MAX_BINS: u32 = 1_000_000;
+/// Largest accepted samples per pixel.
+pub const MAX_SPP: u64 = 1 << 40;
+/// Largest accepted path depth.
+pub const MAX_DEPTH: u32 = 1024;
+
+/// Validated render settings. Fields can only be read.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RenderSettings {
+    spec: RenderSettingsSpec,
+    bins: TimeBins,
+    pulse: Pulse,
+    path: PathSettings,
+}
+
+/// Russian roulette starts after this many bounces (the seed's default).
+pub const RUSSIAN_ROULETTE_AFTER_BOUNCES: u32 = 3;
+
+impl RenderSettingsSpec {
+    pub fn validate(&self) -> Result<RenderSettings, SettingsError> {
+        let err = |field, reason: String| Err(SettingsError { field, reason });
+        for (field, v) in [("width", self.width), ("height", self.height)] {
+            if v == 0 || v > MAX_IMAGE_EDGE {
+                return err(
+                    field,
+                    format!("must be in 1..={MAX_IMAGE_EDGE} pixels, got {v}"),
+                );
+            }
+        }
+        if self.spp == 0 || self.spp > MAX_SPP {
+            return err("spp", format!("must be in 1..={MAX_SPP}, got {}", self.spp));
+        }
+        if self.bins == 0 || self.bins > MAX_BINS {
+            return err(
+                "bins",
+                format!("must be in 1..={MAX_BINS}, got {}", self.bins),
+            );
+        }
+        if !(self.dt_ps.is_finite() && self.dt_ps > 0.0 && self.dt_ps <= 1e12) {
+            return err(
+                "dt_ps",
+                format!(
+                    "must be a finite number of picoseconds in (0, 1e12], got {}",
+                    self.dt_ps
+                ),
+            );
+        }
+        if !(self.t0_ps.is_finite() && self.t0_ps.abs() <= 1e15) {
+            return err(
+                "t0_ps",
+                format!(
+                    "must be a finite number of picoseconds within ±1e15, got {}",
+                    self.t0_ps
+                ),
+            );
+        }
+        if !(self.sigma_ps.is_finite() && self.sigma_ps >= 0.0 && self.sigma_ps <= 1e12) {
+            return err(
+                "sigma_ps",
+                format!(
+                    "must be a finite number of picoseconds in [0, 1e12], got {}",
+                    self.sigma_ps
+                ),
+            );
+        }
+        if self.max_depth == 0 || self.max_depth > MAX_DEPTH {
+            return err(
+                "max_depth",
+                format!("must be in 1..={MAX_DEPTH}, got {}", self.max_depth),
+            );
+        }
+        let bins =
+            TimeBins::new(self.t0_ps * 1e-12, self.dt_ps * 1e-12, self.bins).ok_or_else(|| {
+                SettingsError {
+                    field: "dt_ps",
+                    reason: "does not form a valid time window".into(),
+                }
+            })?;
+        let sigma_s = self.sigma_ps * 1e-12;
+        let pulse = match self.pulse {
+            _ if sigma_s == 0.0 => Pulse::Delta,
+            PulseShape::Delta => Pulse::Delta,
+            PulseShape::Gaussian => Pulse::Gaussian { sigma_s },
+            PulseShape::Box => Pulse::Box {
+                width_s: sigma_s * 12f64.sqrt(),
+            },
+        };
+        let path = PathSettings {
+            estimator: self.estimator,
+            max_depth: self.max_depth,
+            russian_roulette_after: RUSSIAN_ROULETTE_AFTER_BOUNCES,
+        };
+        Ok(RenderSettings {
+            spec: self.clone(),
+            bins,
+            pulse,
+            path,
+        })
+    }
+}
+
+impl RenderSettings {
+    pub fn spec(&self) -> &RenderSettingsSpec {
+        &self.spec
+    }
+    pub fn width(&self) -> u32 {
+        self.spec.width
+    }
+    pub fn height(&self) -> u32 {
+        self.spec.height
+    }
+    pub fn spp(&self) -> u64 {
+        self.spec.spp
+    }
+    pub fn seed(&self) -> u64 {
+        self.spec.seed
+    }
+    pub fn bins(&self) -> &TimeBins {
+        &self.bins
+    }
+    pub fn pulse(&self) -> &Pulse {
+        &self.pulse
+    }
+    pub fn path(&self) -> &PathSettings {
+        &self.path
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_the_seeds() {
+        let s = RenderSettingsSpec::default().validate().expect("valid");
+        assert_eq!((s.width(), s.height(), s.spp()), (640, 480, 256));
+        assert_eq!(s.bins().count(), 200);
+        assert!((s.bins().dt_s() - 40e-12).abs() < 1e-24);
+        assert_eq!(*s.pulse(), Pulse::Gaussian { sigma_s: 50e-12 });
+        assert_eq!(s.path().max_depth, 8);
+    }
+
+    #[test]
+    fn each_bad_field_is_named() {
+        let cases: Vec<(&str, RenderSettingsSpec)> = vec![
+            (
+                "width",
+                RenderSettingsSpec {
+                    width: 0,
+                    ..Default::default()
+                },
+            ),
+            (
+                "height",
+                RenderSettingsSpec {
+                    height: MAX_IMAGE_EDGE + 1,
+                    ..Default::default()
+                },
+            ),
+            (
+                "spp",
+                RenderSettingsSpec {
+                    spp: 0,
+                    ..Default::default()
+                },
+            ),
+            (
+                "bins",
+                RenderSettingsSpec {
+                    bins: 0,
+                    ..Default::default()
+                },
+            ),
+            (
+                "dt_ps",
+                RenderSettingsSpec {
+                    dt_ps: f64::NAN,
+                    ..Default::default()
+                },
+            ),
+            (
+                "dt_ps",
+                RenderSettingsSpec {
+                    dt_ps: -40.0,
+                    ..Default::default()
+                },
+            ),
+            (
+                "t0_ps",
+                RenderSettingsSpec {
+                    t0_ps: f64::INFINITY,
+                    ..Default::default()
+                },
+            ),
+            (
+                "sigma_ps",
+                RenderSettingsSpec {
+                    sigma_ps: -1.0,
+                    ..Default::default()
+                },
+            ),
+            (
+                "max_depth",
+                RenderSettingsSpec {
+                    max_depth: 0,
+                    ..Default::default()
+                },
+            ),
+        ];
+        for (field, spec) in cases {
+            let e = spec.validate().expect_err(field);
+            assert_eq!(e.field, field, "{e}");
+            assert!(e.to_string().starts_with(field));
+        }
+    }
+
+    #[test]
+    fn zero_sigma_is_a_delta_pulse() {
+        for pulse in [PulseShape::Gaussian, PulseShape::Box, PulseShape::Delta] {
+            let s = RenderSettingsSpec {
+                sigma_ps: 0.0,
+                pulse,
+                ..Default::default()
+            }
+            .validate()
+            .expect("valid");
+            assert_eq!(*s.pulse(), Pulse::Delta);
+        }
+    }
+
+    #[test]
+    fn json_rejects_unknown_fields() {
+        let e =
+            serde_json::from_str::<RenderSettingsSpec>(r#"{"widht": 10}"#).expect_err("unknown");
+        assert!(e.to_string().contains("widht"), "{e}");
+        let ok: RenderSettingsSpec =
+            serde_json::from_str(r#"{"width": 10, "estimator": "brute"}"#).expect("ok");
+        assert_eq!(ok.estimator, Estimator::Brute);
+    }
+}

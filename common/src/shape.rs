@@ -1,0 +1,448 @@
+//! Shapes: ray intersection, and sampling a shape as seen from a point (for lights).
+
+use crate::ray::Ray;
+use crate::sampling::{Frame, square_to_uniform_cone, uniform_cone_pdf};
+use glam::{DVec2, DVec3};
+
+/// The closed set of primitives.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Shape {
+    Sphere(Sphere),
+    Quad(Quad),
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sphere {
+    pub center: DVec3,
+    /// Metres, > 0.
+    pub radius: f64,
+}
+
+/// A parallelogram: `corner + a·edge_u + b·edge_v` for a, b in [0, 1]. Its
+/// normal is `edge_u × edge_v` (normalised); an emitting quad emits on that side.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Quad {
+    corner: DVec3,
+    edge_u: DVec3,
+    edge_v: DVec3,
+    normal: DVec3,
+    /// `n / (n·n)` for the unnormalised normal n: maps a plane point to (a, b).
+    w: DVec3,
+    plane_offset: f64,
+    area_m2: f64,
+}
+
+impl Quad {
+    /// `None` when the edges are degenerate (parallel or zero length).
+    pub fn new(corner: DVec3, edge_u: DVec3, edge_v: DVec3) -> Option<Quad> {
+        let n = edge_u.cross(edge_v);
+        let area_m2 = n.length();
+        if !(area_m2 > 0.0) || !area_m2.is_finite() {
+            return None;
+        }
+        let normal = n / area_m2;
+        Some(Quad {
+            corner,
+            edge_u,
+            edge_v,
+            normal,
+            w: n / n.dot(n),
+            plane_offset: normal.dot(corner),
+            area_m2,
+        })
+    }
+
+    pub fn corner(&self) -> DVec3 {
+        self.corner
+    }
+    pub fn edge_u(&self) -> DVec3 {
+        self.edge_u
+    }
+    pub fn edge_v(&self) -> DVec3 {
+        self.edge_v
+    }
+    pub fn normal(&self) -> DVec3 {
+        self.normal
+    }
+    pub fn area_m2(&self) -> f64 {
+        self.area_m2
+    }
+}
+
+/// Where a ray meets a shape.
+#[derive(Debug, Clone, Copy)]
+pub struct ShapeHit {
+    /// Distance along the ray, metres.
+    pub t_m: f64,
+    pub point: DVec3,
+    /// Outward (sphere) or `edge_u × edge_v` (quad) unit normal, not flipped toward the ray.
+    pub normal: DVec3,
+}
+
+/// A point on a shape chosen as seen from a reference point, with the
+/// solid-angle pdf of choosing its direction.
+#[derive(Debug, Clone, Copy)]
+pub struct ShapeSample {
+    pub point: DVec3,
+    pub normal: DVec3,
+    /// Unit direction from the reference point to `point`.
+    pub wi: DVec3,
+    pub distance_m: f64,
+    /// Per steradian.
+    pub pdf: f64,
+}
+
+impl Shape {
+    /// Nearest hit with `t_min_m < t < t_max_m`.
+    #[inline]
+    pub fn intersect(&self, ray: &Ray, t_min_m: f64, t_max_m: f64) -> Option<ShapeHit> {
+        match self {
+            Shape::Sphere(s) => s.intersect(ray, t_min_m, t_max_m),
+            Shape::Quad(q) => q.intersect(ray, t_min_m, t_max_m),
+        }
+    }
+
+    /// Samples a direction from `reference` toward the shape. Spheres are
+    /// sampled uniformly in the cone they subtend; quads uniformly by area.
+    pub fn sample_toward(&self, reference: DVec3, u: DVec2) -> Option<ShapeSample> {
+        match self {
+            Shape::Sphere(s) => s.sample_toward(reference, u),
+            Shape::Quad(q) => q.sample_toward(reference, u),
+        }
+    }
+
+    /// Solid-angle pdf of [`Shape::sample_toward`] choosing the point `hit`
+    /// (reached from `reference` along unit direction `wi`).
+    pub fn pdf_toward(&self, reference: DVec3, wi: DVec3, hit: &ShapeHit) -> f64 {
+        match self {
+            Shape::Sphere(s) => s.pdf_toward(reference),
+            Shape::Quad(q) => q.pdf_toward(wi, hit),
+        }
+    }
+}
+
+impl Sphere {
+    /// Numerically stable ray/sphere intersection (Haines et al., "Precision
+    /// improvements for ray/sphere intersection", Ray Tracing Gems ch. 7):
+    /// the discriminant is formed from the distance between the centre and
+    /// the ray's closest approach, and the near root from c/q, so neither
+    /// suffers cancellation with a 1 km wall seen from a metre away.
+    #[inline]
+    pub fn intersect(&self, ray: &Ray, t_min_m: f64, t_max_m: f64) -> Option<ShapeHit> {
+        let f = ray.origin - self.center;
+        let b = -f.dot(ray.dir);
+        let closest = f + b * ray.dir;
+        let r2 = self.radius * self.radius;
+        let disc = r2 - closest.length_squared();
+        if disc < 0.0 {
+            return None;
+        }
+        let c = f.length_squared() - r2;
+        let q = b + disc.sqrt().copysign(b);
+        let (t0, t1) = if q == 0.0 { (0.0, 0.0) } else { (c / q, q) };
+        let (near, far) = if t0 <= t1 { (t0, t1) } else { (t1, t0) };
+        let t = if near > t_min_m && near < t_max_m {
+            near
+        } else if far > t_min_m && far < t_max_m {
+            far
+        } else {
+            return None;
+        };
+        let point = ray.at(t);
+        Some(ShapeHit {
+            t_m: t,
+            point,
+            normal: (point - self.center) / self.radius,
+        })
+    }
+
+    fn cone_from(&self, reference: DVec3) -> Option<(DVec3, f64, f64)> {
+        let to_center = self.center - reference;
+        let dc2 = to_center.length_squared();
+        let r2 = self.radius * self.radius;
+        if dc2 <= r2 {
+            return None; // inside: no cone (callers then rely on BSDF sampling alone)
+        }
+        let sin2_max = r2 / dc2;
+        let cos_max = (1.0 - sin2_max).max(0.0).sqrt();
+        let one_minus_cos_max = sin2_max / (1.0 + cos_max);
+        Some((to_center, dc2, one_minus_cos_max))
+    }
+
+    fn sample_toward(&self, reference: DVec3, u: DVec2) -> Option<ShapeSample> {
+        let (to_center, dc2, omc) = self.cone_from(reference)?;
+        let dc = dc2.sqrt();
+        let frame = Frame::from_normal(to_center / dc);
+        let local = square_to_uniform_cone(u, omc);
+        let wi = frame.to_world(local).normalize();
+        // Distance to the near intersection along wi: dc·cosθ − sqrt(r² − dc²·sin²θ).
+        let cos_theta = local.z;
+        let sin2_theta = local.x * local.x + local.y * local.y;
+        let disc = (self.radius * self.radius - dc2 * sin2_theta).max(0.0);
+        let distance_m = (dc * cos_theta - disc.sqrt()).max(0.0);
+        let point = reference + wi * distance_m;
+        let normal = (point - self.center).normalize();
+        Some(ShapeSample {
+            point,
+            normal,
+            wi,
+            distance_m,
+            pdf: uniform_cone_pdf(omc),
+        })
+    }
+
+    fn pdf_toward(&self, reference: DVec3) -> f64 {
+        self.cone_from(reference)
+            .map_or(0.0, |(_, _, omc)| uniform_cone_pdf(omc))
+    }
+}
+
+impl Quad {
+    #[inline]
+    pub fn intersect(&self, ray: &Ray, t_min_m: f64, t_max_m: f64) -> Option<ShapeHit> {
+        let denom = self.normal.dot(ray.dir);
+        if denom.abs() < 1e-14 {
+            return None;
+        }
+        let t = (self.plane_offset - self.normal.dot(ray.origin)) / denom;
+        if !(t > t_min_m && t < t_max_m) {
+            return None;
+        }
+        let point = ray.at(t);
+        let h = point - self.corner;
+        let a = self.w.dot(h.cross(self.edge_v));
+        let b = self.w.dot(self.edge_u.cross(h));
+        if !(0.0..=1.0).contains(&a) || !(0.0..=1.0).contains(&b) {
+            return None;
+        }
+        Some(ShapeHit {
+            t_m: t,
+            point,
+            normal: self.normal,
+        })
+    }
+
+    fn sample_toward(&self, reference: DVec3, u: DVec2) -> Option<ShapeSample> {
+        let point = self.corner + self.edge_u * u.x + self.edge_v * u.y;
+        let to = point - reference;
+        let d2 = to.length_squared();
+        let distance_m = d2.sqrt();
+        if !(distance_m > 0.0) {
+            return None;
+        }
+        let wi = to / distance_m;
+        let cos_light = self.normal.dot(wi).abs();
+        if cos_light <= 0.0 {
+            return None;
+        }
+        let pdf = d2 / (cos_light * self.area_m2);
+        Some(ShapeSample {
+            point,
+            normal: self.normal,
+            wi,
+            distance_m,
+            pdf,
+        })
+    }
+
+    fn pdf_toward(&self, wi: DVec3, hit: &ShapeHit) -> f64 {
+        let cos_light = self.normal.dot(wi).abs();
+        if cos_light <= 0.0 {
+            return 0.0;
+        }
+        hit.t_m * hit.t_m / (cos_light * self.area_m2)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sampler::SampleStream;
+    use crate::sampling::{Frame, UNIFORM_SPHERE_PDF, chi2, square_to_uniform_sphere};
+
+    fn ray(origin: DVec3, dir: DVec3) -> Ray {
+        Ray {
+            origin,
+            dir: dir.normalize(),
+        }
+    }
+
+    #[test]
+    fn sphere_hit_distance() {
+        let s = Sphere {
+            center: DVec3::new(0.0, 0.0, -5.0),
+            radius: 1.0,
+        };
+        let hit = s
+            .intersect(&ray(DVec3::ZERO, -DVec3::Z), 0.0, f64::INFINITY)
+            .expect("hit");
+        assert!((hit.t_m - 4.0).abs() < 1e-12);
+        assert!((hit.normal - DVec3::Z).length() < 1e-12);
+        // From inside, the far side.
+        let inside = s
+            .intersect(
+                &ray(DVec3::new(0.0, 0.0, -5.0), DVec3::X),
+                0.0,
+                f64::INFINITY,
+            )
+            .expect("hit");
+        assert!((inside.t_m - 1.0).abs() < 1e-12);
+        assert!(
+            s.intersect(&ray(DVec3::ZERO, DVec3::Z), 0.0, f64::INFINITY)
+                .is_none()
+        );
+    }
+
+    /// A huge sphere wall seen from close by: the distance to a 1e5 m sphere
+    /// whose surface is 1 m away must be 1 m to well under a femtosecond of
+    /// light (3e-7 m).
+    #[test]
+    fn huge_sphere_is_precise() {
+        for radius in [1e3, 1e5, 1e7] {
+            let s = Sphere {
+                center: DVec3::new(0.0, -radius, 0.0),
+                radius,
+            };
+            let origin = DVec3::new(0.0, 1.0, 0.0);
+            let hit = s
+                .intersect(&ray(origin, -DVec3::Y), 0.0, f64::INFINITY)
+                .expect("hit");
+            assert!(
+                (hit.t_m - 1.0).abs() < 1e-9 * radius.max(1.0).sqrt(),
+                "radius {radius}: {}",
+                hit.t_m
+            );
+            let slanted = ray(origin, DVec3::new(1.0, -1.0, 0.0));
+            let hit = s.intersect(&slanted, 0.0, f64::INFINITY).expect("hit");
+            // Exact for a plane is sqrt(2); the sphere's curvature adds ~1/(2R).
+            assert!(
+                (hit.t_m - 2f64.sqrt()).abs() < 2.0 / radius + 1e-7,
+                "radius {radius}: {}",
+                hit.t_m
+            );
+        }
+    }
+
+    #[test]
+    fn quad_hit_and_miss() {
+        let q = Quad::new(
+            DVec3::new(-1.0, -1.0, -2.0),
+            DVec3::new(2.0, 0.0, 0.0),
+            DVec3::new(0.0, 2.0, 0.0),
+        )
+        .expect("quad");
+        assert!((q.area_m2() - 4.0).abs() < 1e-12);
+        let hit = q
+            .intersect(&ray(DVec3::ZERO, -DVec3::Z), 0.0, f64::INFINITY)
+            .expect("hit");
+        assert!((hit.t_m - 2.0).abs() < 1e-12);
+        assert!(
+            q.intersect(
+                &ray(DVec3::ZERO, DVec3::new(0.7, 0.0, -1.0)),
+                0.0,
+                f64::INFINITY
+            )
+            .is_none()
+        );
+        assert!(
+            q.intersect(&ray(DVec3::ZERO, DVec3::X), 0.0, f64::INFINITY)
+                .is_none()
+        );
+        assert!(Quad::new(DVec3::ZERO, DVec3::X, DVec3::X * 2.0).is_none());
+    }
+
+    fn light_sphere() -> Shape {
+        Shape::Sphere(Sphere {
+            center: DVec3::new(0.3, 0.2, 1.0),
+            radius: 0.4,
+        })
+    }
+
+    /// Sampled points lie on the sphere, are visible along wi from the
+    /// reference, and the pdf agrees with `pdf_toward`.
+    #[test]
+    fn sphere_samples_lie_on_sphere() {
+        let shape = light_sphere();
+        let Shape::Sphere(s) = &shape else {
+            unreachable!()
+        };
+        for i in 0..10_000 {
+            let smp = shape
+                .sample_toward(DVec3::ZERO, SampleStream::new(5, i, 0).next_2d())
+                .expect("outside");
+            assert!(((smp.point - s.center).length() - s.radius).abs() < 1e-9);
+            let hit = shape
+                .intersect(&ray(DVec3::ZERO, smp.wi), 0.0, f64::INFINITY)
+                .expect("visible");
+            assert!(
+                (hit.t_m - smp.distance_m).abs() < 1e-6,
+                "{} vs {}",
+                hit.t_m,
+                smp.distance_m
+            );
+            assert!((shape.pdf_toward(DVec3::ZERO, smp.wi, &hit) - smp.pdf).abs() < 1e-9 * smp.pdf);
+        }
+    }
+
+    /// The sphere-light sampler's directions follow its pdf (χ² at 1e-3
+    /// significance). The test runs in the frame of the sphere's axis, with
+    /// the sphere subtending exactly 36° (a χ²-cell edge), so the expected
+    /// cell probabilities are integrated exactly.
+    #[test]
+    fn sphere_light_sampler_chi2() {
+        let axis = DVec3::new(0.3, 0.2, 1.0).normalize();
+        let distance = 1.3;
+        let shape = Shape::Sphere(Sphere {
+            center: axis * distance,
+            radius: distance * 36f64.to_radians().sin(),
+        });
+        let frame = Frame::from_normal(axis);
+        let reference = DVec3::ZERO;
+        let (stat, critical) = chi2::test(
+            1_000_000,
+            &|i| {
+                shape
+                    .sample_toward(reference, SampleStream::new(9, i as u64, 0).next_2d())
+                    .map(|s| frame.to_local(s.wi))
+            },
+            &|local| {
+                let w = frame.to_world(local);
+                match shape.intersect(&ray(reference, w), 0.0, f64::INFINITY) {
+                    Some(hit) => shape.pdf_toward(reference, w, &hit),
+                    None => 0.0,
+                }
+            },
+        );
+        assert!(stat < critical, "χ² = {stat} ≥ {critical}");
+    }
+
+    /// ∫ pdf dω = 1 for both light samplers (Monte Carlo over uniform
+    /// directions, 5 standard errors).
+    #[test]
+    fn light_pdfs_integrate_to_one() {
+        let quad = Shape::Quad(
+            Quad::new(
+                DVec3::new(-0.5, 1.0, -0.5),
+                DVec3::new(1.0, 0.0, 0.0),
+                DVec3::new(0.0, 0.0, 1.0),
+            )
+            .expect("quad"),
+        );
+        for shape in [light_sphere(), quad] {
+            let n = 2_000_000;
+            let (mut sum, mut sum_sq) = (0.0, 0.0);
+            for i in 0..n {
+                let w = square_to_uniform_sphere(SampleStream::new(3, i, 0).next_2d());
+                let v = match shape.intersect(&ray(DVec3::ZERO, w), 0.0, f64::INFINITY) {
+                    Some(hit) => shape.pdf_toward(DVec3::ZERO, w, &hit) / UNIFORM_SPHERE_PDF,
+                    None => 0.0,
+                };
+                sum += v;
+                sum_sq += v * v;
+            }
+            let mean = sum / n as f64;
+            let err = ((sum_sq / n as f64 - mean * mean) / n as f64).sqrt();
+            assert!((mean - 1.0).abs() < 5.0 * err, "{shape:?}: {mean} ± {err}");
+        }
+    }
+}
