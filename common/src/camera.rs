@@ -27,12 +27,7 @@ impl Camera {
         let half_h = (vfov_deg.to_radians() * 0.5).tan();
         let half_w = half_h * aspect;
         let top_left = look_from + forward - right * half_w + true_up * half_h;
-        Camera {
-            origin: look_from,
-            top_left,
-            horizontal: right * (2.0 * half_w),
-            vertical: -true_up * (2.0 * half_h),
-        }
+        Camera { origin: look_from, top_left, horizontal: right * (2.0 * half_w), vertical: -true_up * (2.0 * half_h) }
     }
 
     pub fn origin(&self) -> DVec3 {
@@ -43,10 +38,7 @@ impl Camera {
     #[inline]
     pub fn ray(&self, s: f64, t: f64) -> Ray {
         let target = self.top_left + self.horizontal * s + self.vertical * t;
-        Ray {
-            origin: self.origin,
-            dir: (target - self.origin).normalize(),
-        }
+        Ray { origin: self.origin, dir: (target - self.origin).normalize() }
     }
 
     /// Image coordinates of the point `p` (the inverse of [`Camera::ray`]),
@@ -70,13 +62,7 @@ mod tests {
     use super::*;
 
     fn camera() -> Camera {
-        Camera::new(
-            DVec3::new(0.0, 0.27, 0.85),
-            DVec3::new(0.0, 0.27, 0.0),
-            DVec3::Y,
-            40.0,
-            4.0 / 3.0,
-        )
+        Camera::new(DVec3::new(0.0, 0.27, 0.85), DVec3::new(0.0, 0.27, 0.0), DVec3::Y, 40.0, 4.0 / 3.0)
     }
 
     #[test]

@@ -7,9 +7,9 @@
 //!   zero-padded to at least 4 digits), 32-bit float, ZIP compression;
 //! - values are sums of sample contributions (divide by the job's total
 //!   samples per pixel for radiance);
-//! - header attributes `lux.job`, `lux.unit`, `lux.sampleStart`,
-//!   `lux.sampleCount`, `lux.bins`, `lux.dropped` (all parts) and
-//!   `lux.firstBin`, `lux.binCount` (per part), as text.
+//! - on every part a string-vector attribute `lux.chunk` of `key=value`
+//!   entries: `job`, `unit`, `sampleStart`, `sampleCount`, `bins`,
+//!   `dropped`, `firstBin`, `binCount`.
 //!
 //! Decoding checks every one of these against what the receiver expects and
 //! answers a typed [`ChunkError`]; it never panics and never returns partial data.
@@ -41,21 +41,13 @@ pub enum ChunkError {
     #[error("compression {0} is lossy; chunks must use a lossless one (none, RLE, ZIP, ZIPS, PIZ)")]
     LossyCompression(String),
     #[error("display window {found} does not match the {expected_width}×{expected_height} frame")]
-    DisplayWindow {
-        found: String,
-        expected_width: u32,
-        expected_height: u32,
-    },
+    DisplayWindow { found: String, expected_width: u32, expected_height: u32 },
     #[error("data window {found} does not match the unit's tile {expected:?}")]
     DataWindow { found: String, expected: TileRect },
-    #[error("attribute {name}: missing")]
+    #[error("header field {name} is missing (from the lux.chunk attribute)")]
     MissingAttribute { name: String },
-    #[error("attribute {name}: expected {expected}, found {found}")]
-    AttributeMismatch {
-        name: String,
-        expected: String,
-        found: String,
-    },
+    #[error("header field {name}: expected {expected}, found {found}")]
+    AttributeMismatch { name: String, expected: String, found: String },
     #[error("channel {0} is missing")]
     MissingChannel(String),
     #[error("channel {0} is not expected in this chunk")]
@@ -67,21 +59,13 @@ pub enum ChunkError {
     #[error("channel {channel} at pixel ({x}, {y}) is not finite")]
     NonFinite { channel: String, x: u32, y: u32 },
     #[error("channel {channel} at pixel ({x}, {y}) is negative ({value})")]
-    Negative {
-        channel: String,
-        x: u32,
-        y: u32,
-        value: f32,
-    },
+    Negative { channel: String, x: u32, y: u32, value: f32 },
     #[error("value {value} at tile pixel ({x}, {y}) bin {bin} does not fit a 32-bit float")]
-    NotRepresentable {
-        value: f64,
-        x: u32,
-        y: u32,
-        bin: u32,
-    },
+    NotRepresentable { value: f64, x: u32, y: u32, bin: u32 },
     #[error("shard size must be ≥ 1 bin")]
     ZeroShard,
+    #[error("job ids in chunks must be non-empty printable ASCII without spaces")]
+    InvalidJobId,
 }
 
 /// Digits of the bin number in channel names.
@@ -91,73 +75,70 @@ fn bin_digits(bins: u32) -> usize {
 
 /// Channel name of bin `k`, colour channel `c` (0 = R, 1 = G, 2 = B).
 pub fn channel_name(bins: u32, k: u32, c: usize) -> String {
-    format!(
-        "t{k:0width$}.{}",
-        ["R", "G", "B"][c],
-        width = bin_digits(bins)
-    )
+    format!("t{k:0width$}.{}", ["R", "G", "B"][c], width = bin_digits(bins))
 }
 
-const ATTR_JOB: &str = "lux.job";
-const ATTR_UNIT: &str = "lux.unit";
-const ATTR_SAMPLE_START: &str = "lux.sampleStart";
-const ATTR_SAMPLE_COUNT: &str = "lux.sampleCount";
-const ATTR_BINS: &str = "lux.bins";
-const ATTR_DROPPED: &str = "lux.dropped";
-const ATTR_FIRST_BIN: &str = "lux.firstBin";
-const ATTR_BIN_COUNT: &str = "lux.binCount";
+/// The one custom header attribute of every part: a string vector of
+/// `key=value` entries in this fixed order. One ordered attribute, not eight
+/// separate ones, because the exr crate writes separate custom attributes in
+/// hash-map order, and a re-encoded unit must give identical bytes.
+pub const CHUNK_ATTRIBUTE: &str = "lux.chunk";
+pub const FIELD_JOB: &str = "job";
+pub const FIELD_UNIT: &str = "unit";
+pub const FIELD_SAMPLE_START: &str = "sampleStart";
+pub const FIELD_SAMPLE_COUNT: &str = "sampleCount";
+pub const FIELD_BINS: &str = "bins";
+pub const FIELD_DROPPED: &str = "dropped";
+pub const FIELD_FIRST_BIN: &str = "firstBin";
+pub const FIELD_BIN_COUNT: &str = "binCount";
+const FIELDS: [&str; 8] = [
+    FIELD_JOB,
+    FIELD_UNIT,
+    FIELD_SAMPLE_START,
+    FIELD_SAMPLE_COUNT,
+    FIELD_BINS,
+    FIELD_DROPPED,
+    FIELD_FIRST_BIN,
+    FIELD_BIN_COUNT,
+];
 
-fn text(s: impl ToString) -> AttributeValue {
-    AttributeValue::Text(Text::from(s.to_string().as_str()))
-}
+/// A chunk as an in-memory OpenEXR image (one layer per shard), before
+/// compression. Public so tools and tests can inspect or alter a chunk.
+pub type ChunkImage = Image<Layers<AnyChannels<FlatSamples>>>;
 
 /// Encodes `hist` (which must be the unit's tile with `info.bins` bins) as an
 /// OpenEXR file with one part per `shard_bins` bins.
-pub fn encode_chunk(
-    hist: &TileHistogram,
-    info: &ChunkInfo,
-    shard_bins: u32,
-) -> Result<Vec<u8>, ChunkError> {
+pub fn encode_chunk(hist: &TileHistogram, info: &ChunkInfo, shard_bins: u32) -> Result<Vec<u8>, ChunkError> {
+    write_chunk_image(&chunk_image(hist, info, shard_bins)?)
+}
+
+/// Compresses and serialises a chunk image.
+pub fn write_chunk_image(image: &ChunkImage) -> Result<Vec<u8>, ChunkError> {
+    let mut out = Cursor::new(Vec::new());
+    image.write().to_buffered(&mut out).map_err(|e| ChunkError::Malformed(format!("encoding failed: {e}")))?;
+    Ok(out.into_inner())
+}
+
+/// The image [`encode_chunk`] writes.
+pub fn chunk_image(hist: &TileHistogram, info: &ChunkInfo, shard_bins: u32) -> Result<ChunkImage, ChunkError> {
     if shard_bins == 0 {
         return Err(ChunkError::ZeroShard);
     }
+    if info.job_id.is_empty() || !info.job_id.bytes().all(|b| b.is_ascii_graphic()) {
+        return Err(ChunkError::InvalidJobId);
+    }
     let rect = hist.rect();
     assert_eq!(rect, info.unit.tile, "histogram is not the unit's tile");
-    assert_eq!(
-        hist.bins(),
-        info.bins,
-        "histogram bin count differs from the job's"
-    );
+    assert_eq!(hist.bins(), info.bins, "histogram bin count differs from the job's");
     let bins = info.bins;
     let pixels = rect.pixel_count();
 
-    let mut shared = ImageAttributes::new(IntegerBounds::new(
-        (0, 0),
-        (info.frame_width as usize, info.frame_height as usize),
-    ));
-    shared
-        .other
-        .insert(Text::from(ATTR_JOB), text(&info.job_id));
-    shared
-        .other
-        .insert(Text::from(ATTR_UNIT), text(info.unit.index));
-    shared
-        .other
-        .insert(Text::from(ATTR_SAMPLE_START), text(info.unit.samples.start));
-    shared
-        .other
-        .insert(Text::from(ATTR_SAMPLE_COUNT), text(info.unit.samples.count));
-    shared.other.insert(Text::from(ATTR_BINS), text(bins));
-    shared
-        .other
-        .insert(Text::from(ATTR_DROPPED), text(hist.dropped));
+    let shared =
+        ImageAttributes::new(IntegerBounds::new((0, 0), (info.frame_width as usize, info.frame_height as usize)));
 
-    let encoding = Encoding {
-        compression: Compression::ZIP16,
-        blocks: Blocks::ScanLines,
-        line_order: LineOrder::Increasing,
-    };
-    let mut layers = Vec::new();
+    let encoding =
+        Encoding { compression: Compression::ZIP16, blocks: Blocks::ScanLines, line_order: LineOrder::Increasing };
+    let mut layers = Layers::new();
     let mut first = 0u32;
     while first < bins {
         let count = shard_bins.min(bins - first);
@@ -169,34 +150,32 @@ pub fn encode_chunk(
                     let v = px[k as usize * 3 + c];
                     let f = v as f32;
                     if !f.is_finite() {
-                        let (x, y) = (
-                            (i % rect.width as usize) as u32,
-                            (i / rect.width as usize) as u32,
-                        );
-                        return Err(ChunkError::NotRepresentable {
-                            value: v,
-                            x,
-                            y,
-                            bin: k,
-                        });
+                        let (x, y) = ((i % rect.width as usize) as u32, (i / rect.width as usize) as u32);
+                        return Err(ChunkError::NotRepresentable { value: v, x, y, bin: k });
                     }
                     samples.push(f);
                 }
-                channels.push(AnyChannel::new(
-                    channel_name(bins, k, c).as_str(),
-                    FlatSamples::F32(samples),
-                ));
+                channels.push(AnyChannel::new(channel_name(bins, k, c).as_str(), FlatSamples::F32(samples)));
             }
         }
-        let mut attributes =
-            LayerAttributes::named(format!("bins_{first}-{}", first + count - 1).as_str());
+        let mut attributes = LayerAttributes::named(format!("bins_{first}-{}", first + count - 1).as_str());
         attributes.layer_position = Vec2(rect.x0 as i32, rect.y0 as i32);
-        attributes
-            .other
-            .insert(Text::from(ATTR_FIRST_BIN), text(first));
-        attributes
-            .other
-            .insert(Text::from(ATTR_BIN_COUNT), text(count));
+        // Every part carries the job's fields, so one part read alone is self-describing.
+        let values = [
+            info.job_id.clone(),
+            info.unit.index.to_string(),
+            info.unit.samples.start.to_string(),
+            info.unit.samples.count.to_string(),
+            bins.to_string(),
+            hist.dropped.to_string(),
+            first.to_string(),
+            count.to_string(),
+        ];
+        let mut entries = Vec::with_capacity(FIELDS.len());
+        for (key, value) in FIELDS.iter().zip(values) {
+            entries.push(Text::new_or_none(format!("{key}={value}")).ok_or(ChunkError::InvalidJobId)?);
+        }
+        attributes.other.insert(Text::from(CHUNK_ATTRIBUTE), AttributeValue::TextVector(entries));
         layers.push(Layer::new(
             (rect.width as usize, rect.height as usize),
             attributes,
@@ -205,13 +184,7 @@ pub fn encode_chunk(
         ));
         first += count;
     }
-    let image = Image::from_layers(shared, layers);
-    let mut out = Cursor::new(Vec::new());
-    image
-        .write()
-        .to_buffered(&mut out)
-        .map_err(|e| ChunkError::Malformed(format!("encoding failed: {e}")))?;
-    Ok(out.into_inner())
+    Ok(Image::from_layers(shared, layers))
 }
 
 /// A decoded chunk.
@@ -227,29 +200,24 @@ pub fn decode_chunk(bytes: &[u8], expected: &ChunkInfo) -> Result<DecodedChunk, 
     // its caller down with it.
     match std::panic::catch_unwind(|| decode_unguarded(bytes, expected)) {
         Ok(result) => result,
-        Err(_) => Err(ChunkError::Malformed(
-            "the EXR decoder failed on this input".into(),
-        )),
+        Err(_) => Err(ChunkError::Malformed("the EXR decoder failed on this input".into())),
     }
 }
 
 fn decode_unguarded(bytes: &[u8], expected: &ChunkInfo) -> Result<DecodedChunk, ChunkError> {
     let malformed = |e: exr::error::Error| ChunkError::Malformed(e.to_string());
     // Headers first: nothing is decompressed until they match the expectation.
-    let meta =
-        exr::meta::MetaData::read_from_buffered(Cursor::new(bytes), true).map_err(malformed)?;
+    let meta = exr::meta::MetaData::read_from_buffered(Cursor::new(bytes), true).map_err(malformed)?;
     let tile = expected.unit.tile;
     let bins = expected.bins;
     let mut parts: Vec<(u32, u32)> = Vec::new();
+    let mut dropped: Option<u64> = None;
     for header in meta.headers.iter() {
         if header.deep {
             return Err(ChunkError::Unsupported("deep data".into()));
         }
         if header.compression.may_loose_data() {
-            return Err(ChunkError::LossyCompression(format!(
-                "{:?}",
-                header.compression
-            )));
+            return Err(ChunkError::LossyCompression(format!("{:?}", header.compression)));
         }
         if let exr::meta::BlockDescription::Tiles(t) = header.blocks {
             if t.level_mode != exr::meta::attribute::LevelMode::Singular {
@@ -258,11 +226,7 @@ fn decode_unguarded(bytes: &[u8], expected: &ChunkInfo) -> Result<DecodedChunk, 
         }
         let display = header.shared_attributes.display_window;
         if display.position != Vec2(0, 0)
-            || display.size
-                != Vec2(
-                    expected.frame_width as usize,
-                    expected.frame_height as usize,
-                )
+            || display.size != Vec2(expected.frame_width as usize, expected.frame_height as usize)
         {
             return Err(ChunkError::DisplayWindow {
                 found: format!("{:?} + {:?}", display.position, display.size),
@@ -272,32 +236,29 @@ fn decode_unguarded(bytes: &[u8], expected: &ChunkInfo) -> Result<DecodedChunk, 
         }
         let pos = header.own_attributes.layer_position;
         let size = header.layer_size;
-        if pos != Vec2(tile.x0 as i32, tile.y0 as i32)
-            || size != Vec2(tile.width as usize, tile.height as usize)
-        {
-            return Err(ChunkError::DataWindow {
-                found: format!("origin {pos:?} size {size:?}"),
-                expected: tile,
-            });
+        if pos != Vec2(tile.x0 as i32, tile.y0 as i32) || size != Vec2(tile.width as usize, tile.height as usize) {
+            return Err(ChunkError::DataWindow { found: format!("origin {pos:?} size {size:?}"), expected: tile });
         }
-        let shared = &header.shared_attributes.other;
-        check_attr(shared, ATTR_JOB, &expected.job_id)?;
-        check_attr(shared, ATTR_UNIT, &expected.unit.index.to_string())?;
-        check_attr(
-            shared,
-            ATTR_SAMPLE_START,
-            &expected.unit.samples.start.to_string(),
-        )?;
-        check_attr(
-            shared,
-            ATTR_SAMPLE_COUNT,
-            &expected.unit.samples.count.to_string(),
-        )?;
-        check_attr(shared, ATTR_BINS, &bins.to_string())?;
-        get_u64(shared, ATTR_DROPPED)?;
-        let own = &header.own_attributes.other;
-        let first = get_u64(own, ATTR_FIRST_BIN)?;
-        let count = get_u64(own, ATTR_BIN_COUNT)?;
+        let fields = chunk_fields(&header.own_attributes.other)?;
+        check_field(&fields, FIELD_JOB, &expected.job_id)?;
+        check_field(&fields, FIELD_UNIT, &expected.unit.index.to_string())?;
+        check_field(&fields, FIELD_SAMPLE_START, &expected.unit.samples.start.to_string())?;
+        check_field(&fields, FIELD_SAMPLE_COUNT, &expected.unit.samples.count.to_string())?;
+        check_field(&fields, FIELD_BINS, &bins.to_string())?;
+        let part_dropped = field_u64(&fields, FIELD_DROPPED)?;
+        match dropped {
+            None => dropped = Some(part_dropped),
+            Some(d) if d != part_dropped => {
+                return Err(ChunkError::AttributeMismatch {
+                    name: FIELD_DROPPED.into(),
+                    expected: d.to_string(),
+                    found: part_dropped.to_string(),
+                });
+            }
+            Some(_) => {}
+        }
+        let first = field_u64(&fields, FIELD_FIRST_BIN)?;
+        let count = field_u64(&fields, FIELD_BIN_COUNT)?;
         if count == 0 || first + count > bins as u64 {
             return Err(ChunkError::ShardCoverage { bins });
         }
@@ -314,15 +275,10 @@ fn decode_unguarded(bytes: &[u8], expected: &ChunkInfo) -> Result<DecodedChunk, 
                 return Err(ChunkError::UnexpectedChannel(name));
             }
             if ch.sample_type != SampleType::F32 {
-                return Err(ChunkError::ChannelType {
-                    channel: name,
-                    found: format!("{:?}", ch.sample_type),
-                });
+                return Err(ChunkError::ChannelType { channel: name, found: format!("{:?}", ch.sample_type) });
             }
             if ch.sampling != Vec2(1, 1) {
-                return Err(ChunkError::Unsupported(format!(
-                    "subsampled channel {name}"
-                )));
+                return Err(ChunkError::Unsupported(format!("subsampled channel {name}")));
             }
         }
         if let Some(missing) = wanted.into_keys().min() {
@@ -341,7 +297,7 @@ fn decode_unguarded(bytes: &[u8], expected: &ChunkInfo) -> Result<DecodedChunk, 
     if next != bins {
         return Err(ChunkError::ShardCoverage { bins });
     }
-    let dropped = get_u64(&meta.headers[0].shared_attributes.other, ATTR_DROPPED)?;
+    let dropped = dropped.unwrap_or(0);
 
     let image = read()
         .no_deep_data()
@@ -359,37 +315,21 @@ fn decode_unguarded(bytes: &[u8], expected: &ChunkInfo) -> Result<DecodedChunk, 
     for layer in image.layer_data.iter() {
         for channel in layer.channel_data.list.iter() {
             let name = channel.name.to_string();
-            let (k, c) = parse_channel(&name, bins)
-                .ok_or_else(|| ChunkError::UnexpectedChannel(name.clone()))?;
+            let (k, c) = parse_channel(&name, bins).ok_or_else(|| ChunkError::UnexpectedChannel(name.clone()))?;
             let FlatSamples::F32(samples) = &channel.sample_data else {
-                return Err(ChunkError::ChannelType {
-                    channel: name,
-                    found: "non-f32".into(),
-                });
+                return Err(ChunkError::ChannelType { channel: name, found: "non-f32".into() });
             };
             if samples.len() != tile.pixel_count() {
-                return Err(ChunkError::Malformed(format!(
-                    "channel {name} has {} samples",
-                    samples.len()
-                )));
+                return Err(ChunkError::Malformed(format!("channel {name} has {} samples", samples.len())));
             }
             let data = hist.data_mut();
             for (i, &v) in samples.iter().enumerate() {
                 let (x, y) = ((i % width) as u32, (i / width) as u32);
                 if !v.is_finite() {
-                    return Err(ChunkError::NonFinite {
-                        channel: name,
-                        x,
-                        y,
-                    });
+                    return Err(ChunkError::NonFinite { channel: name, x, y });
                 }
                 if v < 0.0 {
-                    return Err(ChunkError::Negative {
-                        channel: name,
-                        x,
-                        y,
-                        value: v,
-                    });
+                    return Err(ChunkError::Negative { channel: name, x, y, value: v });
                 }
                 data[i * stride + k as usize * 3 + c] = v as f64;
             }
@@ -407,40 +347,53 @@ fn parse_channel(name: &str, bins: u32) -> Option<(u32, usize)> {
     (k < bins && channel_name(bins, k, c) == name).then_some((k, c))
 }
 
-fn attr_text(map: &HashMap<Text, AttributeValue>, name: &str) -> Result<String, ChunkError> {
-    match map.get(&Text::from(name)) {
-        Some(AttributeValue::Text(t)) => Ok(t.to_string()),
-        Some(other) => Err(ChunkError::AttributeMismatch {
-            name: name.into(),
-            expected: "a text attribute".into(),
-            found: format!("{other:?}"),
-        }),
-        None => Err(ChunkError::MissingAttribute { name: name.into() }),
+/// The `key=value` entries of a part's lux.chunk attribute; every key known, none twice.
+fn chunk_fields(attributes: &HashMap<Text, AttributeValue>) -> Result<HashMap<String, String>, ChunkError> {
+    let entries = match attributes.get(&Text::from(CHUNK_ATTRIBUTE)) {
+        Some(AttributeValue::TextVector(entries)) => entries,
+        Some(other) => {
+            return Err(ChunkError::AttributeMismatch {
+                name: CHUNK_ATTRIBUTE.into(),
+                expected: "a string vector".into(),
+                found: format!("{other:?}"),
+            });
+        }
+        None => return Err(ChunkError::MissingAttribute { name: CHUNK_ATTRIBUTE.into() }),
+    };
+    let mut fields = HashMap::new();
+    for entry in entries {
+        let entry = entry.to_string();
+        let bad = |found: &str| ChunkError::AttributeMismatch {
+            name: CHUNK_ATTRIBUTE.into(),
+            expected: "distinct key=value entries with known keys".into(),
+            found: found.into(),
+        };
+        let (key, value) = entry.split_once('=').ok_or_else(|| bad(&entry))?;
+        if !FIELDS.contains(&key) || fields.insert(key.to_string(), value.to_string()).is_some() {
+            return Err(bad(&entry));
+        }
     }
+    Ok(fields)
 }
 
-fn check_attr(
-    map: &HashMap<Text, AttributeValue>,
-    name: &str,
-    expected: &str,
-) -> Result<(), ChunkError> {
-    let found = attr_text(map, name)?;
+fn field<'a>(fields: &'a HashMap<String, String>, name: &str) -> Result<&'a str, ChunkError> {
+    fields.get(name).map(String::as_str).ok_or_else(|| ChunkError::MissingAttribute { name: name.into() })
+}
+
+fn check_field(fields: &HashMap<String, String>, name: &str, expected: &str) -> Result<(), ChunkError> {
+    let found = field(fields, name)?;
     if found == expected {
         Ok(())
     } else {
-        Err(ChunkError::AttributeMismatch {
-            name: name.into(),
-            expected: expected.into(),
-            found,
-        })
+        Err(ChunkError::AttributeMismatch { name: name.into(), expected: expected.into(), found: found.into() })
     }
 }
 
-fn get_u64(map: &HashMap<Text, AttributeValue>, name: &str) -> Result<u64, ChunkError> {
-    let found = attr_text(map, name)?;
+fn field_u64(fields: &HashMap<String, String>, name: &str) -> Result<u64, ChunkError> {
+    let found = field(fields, name)?;
     found.parse().map_err(|_| ChunkError::AttributeMismatch {
         name: name.into(),
         expected: "a non-negative integer".into(),
-        found,
+        found: found.into(),
     })
 }

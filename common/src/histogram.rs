@@ -20,27 +20,12 @@ pub struct TileHistogram {
 
 impl TileHistogram {
     pub fn new(rect: TileRect, bins: u32) -> TileHistogram {
-        TileHistogram {
-            rect,
-            bins,
-            data: vec![0.0; rect.pixel_count() * bins as usize * 3],
-            dropped: 0,
-        }
+        TileHistogram { rect, bins, data: vec![0.0; rect.pixel_count() * bins as usize * 3], dropped: 0 }
     }
 
     /// From raw data in this type's layout; `None` if the length is wrong.
-    pub fn from_data(
-        rect: TileRect,
-        bins: u32,
-        data: Vec<f64>,
-        dropped: u64,
-    ) -> Option<TileHistogram> {
-        (data.len() == rect.pixel_count() * bins as usize * 3).then_some(TileHistogram {
-            rect,
-            bins,
-            data,
-            dropped,
-        })
+    pub fn from_data(rect: TileRect, bins: u32, data: Vec<f64>, dropped: u64) -> Option<TileHistogram> {
+        (data.len() == rect.pixel_count() * bins as usize * 3).then_some(TileHistogram { rect, bins, data, dropped })
     }
 
     pub fn rect(&self) -> TileRect {
@@ -75,11 +60,7 @@ impl TileHistogram {
 
     /// Adds another histogram of the same tile and bins (the sum of two sample batches).
     pub fn accumulate(&mut self, other: &TileHistogram) {
-        assert_eq!(
-            (self.rect, self.bins),
-            (other.rect, other.bins),
-            "histograms of different tiles"
-        );
+        assert_eq!((self.rect, self.bins), (other.rect, other.bins), "histograms of different tiles");
         for (a, b) in self.data.iter_mut().zip(&other.data) {
             *a += b;
         }

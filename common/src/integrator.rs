@@ -66,11 +66,7 @@ pub fn trace_path(
     };
     let nee = settings.estimator == Estimator::Nee;
     let light_count = scene.lights().len();
-    let light_select_pdf = if light_count > 0 {
-        1.0 / light_count as f64
-    } else {
-        0.0
-    };
+    let light_select_pdf = if light_count > 0 { 1.0 / light_count as f64 } else { 0.0 };
 
     let mut ray = primary;
     let mut beta = DVec3::ONE;
@@ -93,8 +89,7 @@ pub fn trace_path(
                 let weight = if !nee || prev_lobe == Lobe::Specular {
                     1.0
                 } else {
-                    let pdf_light =
-                        object.shape.pdf_toward(prev_point, ray.dir, &hit.hit) * light_select_pdf;
+                    let pdf_light = object.shape.pdf_toward(prev_point, ray.dir, &hit.hit) * light_select_pdf;
                     power_heuristic(prev_pdf, pdf_light)
                 };
                 emit(length_m, beta * radiance * weight);
@@ -105,30 +100,22 @@ pub fn trace_path(
             break;
         }
 
-        let sp = ShadingPoint {
-            wo: -ray.dir,
-            normal: hit.hit.normal,
-        };
+        let sp = ShadingPoint { wo: -ray.dir, normal: hit.hit.normal };
         let point = hit.hit.point;
 
         if nee && light_count > 0 && object.material.has_diffuse_lobe() {
             let pick = ((stream.next_f64() * light_count as f64) as usize).min(light_count - 1);
             let u = stream.next_2d();
-            let light = &scene.objects()[scene.lights()[pick] as usize];
-            if let (Material::Emitter { radiance }, Some(ls)) =
-                (&light.material, light.shape.sample_toward(point, u))
-            {
+            let light_index = scene.lights()[pick];
+            let light = &scene.objects()[light_index as usize];
+            if let (Material::Emitter { radiance }, Some(ls)) = (&light.material, light.shape.sample_toward(point, u)) {
                 let eval = object.material.eval(&sp, ls.wi);
                 if eval.pdf > 0.0 && ls.normal.dot(ls.wi) < 0.0 {
                     let shadow = Ray::spawn(point, hit.hit.normal, ls.wi);
-                    let t_max = ls.distance_m * (1.0 - 1e-9) - (shadow.origin - point).length();
-                    if !scene.occluded(&shadow, t_max) {
+                    if !scene.occluded(&shadow, ls.distance_m, light_index) {
                         let pdf_light = ls.pdf * light_select_pdf;
                         let weight = power_heuristic(pdf_light, eval.pdf) / pdf_light;
-                        emit(
-                            length_m + ls.distance_m * medium_ior,
-                            beta * eval.f_cos * *radiance * weight,
-                        );
+                        emit(length_m + ls.distance_m * medium_ior, beta * eval.f_cos * *radiance * weight);
                     }
                 }
             }

@@ -71,11 +71,7 @@ pub fn plan_units(width: u32, height: u32, spp: u64, shape: PlanShape) -> Vec<Un
         let count = shape.batch_spp.min(spp - start);
         for tile in &tiles {
             let index = u32::try_from(units.len()).unwrap_or(u32::MAX);
-            units.push(Unit {
-                index,
-                tile: *tile,
-                samples: SampleRange { start, count },
-            });
+            units.push(Unit { index, tile: *tile, samples: SampleRange { start, count } });
         }
         start += count;
     }
@@ -89,15 +85,7 @@ mod tests {
     #[test]
     fn plan_covers_frame_and_samples_once() {
         let (w, h, spp) = (130, 70, 10);
-        let units = plan_units(
-            w,
-            h,
-            spp,
-            PlanShape {
-                tile_size: 64,
-                batch_spp: 4,
-            },
-        );
+        let units = plan_units(w, h, spp, PlanShape { tile_size: 64, batch_spp: 4 });
         // 3 × 2 tiles × 3 batches (4 + 4 + 2).
         assert_eq!(units.len(), 18);
         let mut coverage = vec![0u64; (w * h) as usize];

@@ -1,9 +1,7 @@
 //! Materials: how a surface scatters (BSDF sampling and evaluation) or emits.
 
 use crate::sampler::SampleStream;
-use crate::sampling::{
-    Frame, cosine_hemisphere_pdf, cube_to_uniform_ball, square_to_cosine_hemisphere,
-};
+use crate::sampling::{Frame, cosine_hemisphere_pdf, cube_to_uniform_ball, square_to_cosine_hemisphere};
 use glam::DVec3;
 use std::f64::consts::FRAC_1_PI;
 
@@ -62,11 +60,7 @@ impl ShadingPoint {
     /// Normal flipped to the side `wo` is on.
     #[inline]
     pub fn facing_normal(&self) -> DVec3 {
-        if self.wo.dot(self.normal) >= 0.0 {
-            self.normal
-        } else {
-            -self.normal
-        }
+        if self.wo.dot(self.normal) >= 0.0 { self.normal } else { -self.normal }
     }
 }
 
@@ -91,13 +85,7 @@ impl Material {
                 if pdf <= 0.0 {
                     return None;
                 }
-                Some(BsdfSample {
-                    wi,
-                    weight: albedo,
-                    pdf,
-                    lobe: Lobe::Diffuse,
-                    medium_ior: 1.0,
-                })
+                Some(BsdfSample { wi, weight: albedo, pdf, lobe: Lobe::Diffuse, medium_ior: 1.0 })
             }
             Material::Metal { albedo, fuzz } => {
                 let n = sp.facing_normal();
@@ -109,13 +97,7 @@ impl Material {
                 if !(wi.dot(n) > 0.0) {
                     return None;
                 }
-                Some(BsdfSample {
-                    wi,
-                    weight: albedo,
-                    pdf: 0.0,
-                    lobe: Lobe::Specular,
-                    medium_ior: 1.0,
-                })
+                Some(BsdfSample { wi, weight: albedo, pdf: 0.0, lobe: Lobe::Specular, medium_ior: 1.0 })
             }
             Material::Dielectric { ior } => {
                 let entering = sp.wo.dot(sp.normal) > 0.0;
@@ -151,20 +133,11 @@ impl Material {
             Material::Lambertian { albedo } => {
                 let cos = sp.facing_normal().dot(wi);
                 if cos <= 0.0 {
-                    return BsdfEval {
-                        f_cos: DVec3::ZERO,
-                        pdf: 0.0,
-                    };
+                    return BsdfEval { f_cos: DVec3::ZERO, pdf: 0.0 };
                 }
-                BsdfEval {
-                    f_cos: albedo * (FRAC_1_PI * cos),
-                    pdf: cosine_hemisphere_pdf(cos),
-                }
+                BsdfEval { f_cos: albedo * (FRAC_1_PI * cos), pdf: cosine_hemisphere_pdf(cos) }
             }
-            _ => BsdfEval {
-                f_cos: DVec3::ZERO,
-                pdf: 0.0,
-            },
+            _ => BsdfEval { f_cos: DVec3::ZERO, pdf: 0.0 },
         }
     }
 }
@@ -177,13 +150,7 @@ pub struct BsdfEval {
 }
 
 fn specular(wi: DVec3, weight: Rgb, medium_ior: f64) -> BsdfSample {
-    BsdfSample {
-        wi,
-        weight,
-        pdf: 0.0,
-        lobe: Lobe::Specular,
-        medium_ior,
-    }
+    BsdfSample { wi, weight, pdf: 0.0, lobe: Lobe::Specular, medium_ior }
 }
 
 /// Mirror of `wo` (pointing away from the surface) about `n`.
@@ -211,13 +178,8 @@ mod tests {
 
     #[test]
     fn lambertian_eval_matches_sample() {
-        let m = Material::Lambertian {
-            albedo: DVec3::new(0.5, 0.6, 0.7),
-        };
-        let sp = ShadingPoint {
-            wo: DVec3::new(0.0, 0.6, 0.8),
-            normal: DVec3::Z,
-        };
+        let m = Material::Lambertian { albedo: DVec3::new(0.5, 0.6, 0.7) };
+        let sp = ShadingPoint { wo: DVec3::new(0.0, 0.6, 0.8), normal: DVec3::Z };
         let mut stream = SampleStream::new(1, 2, 3);
         for _ in 0..100 {
             let s = m.sample(&sp, &mut stream).expect("sample");
@@ -229,20 +191,9 @@ mod tests {
 
     #[test]
     fn perfect_mirror_reflects_exactly() {
-        let m = Material::Metal {
-            albedo: DVec3::ONE,
-            fuzz: 0.0,
-        };
+        let m = Material::Metal { albedo: DVec3::ONE, fuzz: 0.0 };
         let wo = DVec3::new(0.6, 0.0, 0.8);
-        let s = m
-            .sample(
-                &ShadingPoint {
-                    wo,
-                    normal: DVec3::Z,
-                },
-                &mut SampleStream::new(0, 0, 0),
-            )
-            .expect("sample");
+        let s = m.sample(&ShadingPoint { wo, normal: DVec3::Z }, &mut SampleStream::new(0, 0, 0)).expect("sample");
         assert!((s.wi - DVec3::new(-0.6, 0.0, 0.8)).length() < 1e-12);
     }
 
@@ -251,15 +202,10 @@ mod tests {
     fn dielectric_snell() {
         let m = Material::Dielectric { ior: 1.5 };
         let wo = DVec3::new(0.5, 0.0, 0.75f64.sqrt());
-        let sp = ShadingPoint {
-            wo,
-            normal: DVec3::Z,
-        };
+        let sp = ShadingPoint { wo, normal: DVec3::Z };
         let (mut reflected, n) = (0, 10_000);
         for i in 0..n {
-            let s = m
-                .sample(&sp, &mut SampleStream::new(0, i, 0))
-                .expect("sample");
+            let s = m.sample(&sp, &mut SampleStream::new(0, i, 0)).expect("sample");
             if s.wi.z > 0.0 {
                 reflected += 1;
             } else {
@@ -272,9 +218,6 @@ mod tests {
         let f = fresnel_dielectric(0.75f64.sqrt(), cos_t, 1.0, 1.5);
         // Binomial: sd = sqrt(f(1−f)/n) ≈ 0.002; allow 5 sd.
         let frac = reflected as f64 / n as f64;
-        assert!(
-            (frac - f).abs() < 5.0 * (f * (1.0 - f) / n as f64).sqrt(),
-            "{frac} vs {f}"
-        );
+        assert!((frac - f).abs() < 5.0 * (f * (1.0 - f) / n as f64).sqrt(), "{frac} vs {f}");
     }
 }

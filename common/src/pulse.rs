@@ -18,11 +18,7 @@ pub struct TimeBins {
 impl TimeBins {
     /// `None` unless dt > 0, t0 and dt are finite and count ≥ 1.
     pub fn new(t0_s: f64, dt_s: f64, count: u32) -> Option<TimeBins> {
-        (t0_s.is_finite() && dt_s.is_finite() && dt_s > 0.0 && count >= 1).then_some(TimeBins {
-            t0_s,
-            dt_s,
-            count,
-        })
+        (t0_s.is_finite() && dt_s.is_finite() && dt_s > 0.0 && count >= 1).then_some(TimeBins { t0_s, dt_s, count })
     }
 
     pub fn t0_s(&self) -> f64 {
@@ -46,11 +42,7 @@ impl TimeBins {
     #[inline]
     pub fn bin_of(&self, t_s: f64) -> Option<u32> {
         let x = ((t_s - self.t0_s) / self.dt_s).floor();
-        if x >= 0.0 && x < self.count as f64 {
-            Some(x as u32)
-        } else {
-            None
-        }
+        if x >= 0.0 && x < self.count as f64 { Some(x as u32) } else { None }
     }
 }
 
@@ -82,9 +74,7 @@ impl Pulse {
                 }
             }
             Pulse::Gaussian { sigma_s } => {
-                let Some((first, last)) =
-                    bin_range(bins, arrival_s, GAUSSIAN_WINDOW_SIGMAS * sigma_s)
-                else {
+                let Some((first, last)) = bin_range(bins, arrival_s, GAUSSIAN_WINDOW_SIGMAS * sigma_s) else {
                     return;
                 };
                 let scale = 1.0 / (sigma_s * std::f64::consts::SQRT_2);

@@ -22,11 +22,7 @@ impl Ray {
     pub fn spawn(point: DVec3, normal: DVec3, dir: DVec3) -> Ray {
         let scale = 1.0 + point.abs().max_element();
         let offset = normal * (SPAWN_OFFSET_RELATIVE * scale);
-        let origin = if dir.dot(normal) >= 0.0 {
-            point + offset
-        } else {
-            point - offset
-        };
+        let origin = if dir.dot(normal) >= 0.0 { point + offset } else { point - offset };
         Ray { origin, dir }
     }
 }

@@ -12,19 +12,9 @@ use rayon::prelude::*;
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum RenderError {
     #[error("unit {unit}: tile {tile:?} is not inside the {width}×{height} frame")]
-    TileOutsideFrame {
-        unit: u32,
-        tile: TileRect,
-        width: u32,
-        height: u32,
-    },
+    TileOutsideFrame { unit: u32, tile: TileRect, width: u32, height: u32 },
     #[error("unit {unit}: samples {start}..{end} exceed the job's {spp} samples per pixel")]
-    SamplesOutOfRange {
-        unit: u32,
-        start: u64,
-        end: u64,
-        spp: u64,
-    },
+    SamplesOutOfRange { unit: u32, start: u64, end: u64, spp: u64 },
 }
 
 fn check_unit(settings: &RenderSettings, unit: &Unit) -> Result<(), RenderError> {
@@ -35,19 +25,10 @@ fn check_unit(settings: &RenderSettings, unit: &Unit) -> Result<(), RenderError>
         || t.x0 as u64 + t.width as u64 > w as u64
         || t.y0 as u64 + t.height as u64 > h as u64
     {
-        return Err(RenderError::TileOutsideFrame {
-            unit: unit.index,
-            tile: t,
-            width: w,
-            height: h,
-        });
+        return Err(RenderError::TileOutsideFrame { unit: unit.index, tile: t, width: w, height: h });
     }
     let s = unit.samples;
-    if s.count == 0
-        || s.start
-            .checked_add(s.count)
-            .is_none_or(|end| end > settings.spp())
-    {
+    if s.count == 0 || s.start.checked_add(s.count).is_none_or(|end| end > settings.spp()) {
         return Err(RenderError::SamplesOutOfRange {
             unit: unit.index,
             start: s.start,
@@ -61,11 +42,7 @@ fn check_unit(settings: &RenderSettings, unit: &Unit) -> Result<(), RenderError>
 /// Traces `unit` and returns its tile histogram (sums, not means). Rows of
 /// the tile run in parallel on rayon's pool; each pixel's samples run in
 /// order, so the result is bit-identical whatever the thread count.
-pub fn render_unit(
-    scene: &Scene,
-    settings: &RenderSettings,
-    unit: &Unit,
-) -> Result<TileHistogram, RenderError> {
+pub fn render_unit(scene: &Scene, settings: &RenderSettings, unit: &Unit) -> Result<TileHistogram, RenderError> {
     check_unit(settings, unit)?;
     let tile = unit.tile;
     let mut hist = TileHistogram::new(tile, settings.bins().count());
@@ -85,14 +62,12 @@ pub fn render_unit(
                     tile.x0 + col as u32,
                     tile.y0 + row as u32,
                     |length_m, radiance| {
-                        settings
-                            .pulse()
-                            .spread(settings.bins(), arrival_s(length_m), |k, w| {
-                                let v = &mut px[k as usize * 3..k as usize * 3 + 3];
-                                v[0] += radiance.x * w;
-                                v[1] += radiance.y * w;
-                                v[2] += radiance.z * w;
-                            });
+                        settings.pulse().spread(settings.bins(), arrival_s(length_m), |k, w| {
+                            let v = &mut px[k as usize * 3..k as usize * 3 + 3];
+                            v[0] += radiance.x * w;
+                            v[1] += radiance.y * w;
+                            v[2] += radiance.z * w;
+                        });
                     },
                 );
             }
@@ -106,32 +81,19 @@ pub fn render_unit(
 /// Steady-state sums of one unit, per pixel RGB (row-major in the tile):
 /// the same paths as [`render_unit`] with no time binning. The reference
 /// for energy conservation and for the steady images.
-pub fn render_unit_steady(
-    scene: &Scene,
-    settings: &RenderSettings,
-    unit: &Unit,
-) -> Result<Vec<[f64; 3]>, RenderError> {
+pub fn render_unit_steady(scene: &Scene, settings: &RenderSettings, unit: &Unit) -> Result<Vec<[f64; 3]>, RenderError> {
     check_unit(settings, unit)?;
     let tile = unit.tile;
     let mut out = vec![[0.0; 3]; tile.pixel_count()];
-    out.par_chunks_mut(tile.width as usize)
-        .enumerate()
-        .for_each(|(row, data)| {
-            for (col, px) in data.iter_mut().enumerate() {
-                trace_pixel(
-                    scene,
-                    settings,
-                    unit,
-                    tile.x0 + col as u32,
-                    tile.y0 + row as u32,
-                    |_, radiance| {
-                        px[0] += radiance.x;
-                        px[1] += radiance.y;
-                        px[2] += radiance.z;
-                    },
-                );
-            }
-        });
+    out.par_chunks_mut(tile.width as usize).enumerate().for_each(|(row, data)| {
+        for (col, px) in data.iter_mut().enumerate() {
+            trace_pixel(scene, settings, unit, tile.x0 + col as u32, tile.y0 + row as u32, |_, radiance| {
+                px[0] += radiance.x;
+                px[1] += radiance.y;
+                px[2] += radiance.z;
+            });
+        }
+    });
     Ok(out)
 }
 
@@ -153,8 +115,7 @@ fn trace_pixel(
         let mut stream = SampleStream::new(settings.seed(), pixel_index, sample);
         let jitter = stream.next_2d();
         let ray = camera.ray((x as f64 + jitter.x) / w, (y as f64 + jitter.y) / h);
-        dropped +=
-            trace_path(scene, ray, &mut stream, settings.path(), &mut deposit).dropped as u64;
+        dropped += trace_path(scene, ray, &mut stream, settings.path(), &mut deposit).dropped as u64;
     }
     dropped
 }

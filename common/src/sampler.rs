@@ -25,10 +25,7 @@ impl SampleStream {
     /// Uniform in [0, 1), 53 bits.
     #[inline]
     pub fn next_f64(&mut self) -> f64 {
-        let bits = mix64(
-            self.key
-                .wrapping_add(self.dimension.wrapping_mul(GOLDEN_GAMMA)),
-        );
+        let bits = mix64(self.key.wrapping_add(self.dimension.wrapping_mul(GOLDEN_GAMMA)));
         self.dimension += 1;
         (bits >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
     }

@@ -140,11 +140,7 @@ pub(crate) mod chi2 {
                     let theta = (i as f64 + (a as f64 + 0.5) / n as f64) * dtheta;
                     for b in 0..n {
                         let phi = (j as f64 + (b as f64 + 0.5) / n as f64) * dphi;
-                        let w = DVec3::new(
-                            theta.sin() * phi.cos(),
-                            theta.sin() * phi.sin(),
-                            theta.cos(),
-                        );
+                        let w = DVec3::new(theta.sin() * phi.cos(), theta.sin() * phi.sin(), theta.cos());
                         acc += pdf(w) * theta.sin();
                     }
                 }
@@ -157,21 +153,14 @@ pub(crate) mod chi2 {
     /// Runs the test: `sample(i)` draws the i-th direction. Cells with an
     /// expected count below 5 are pooled, as Pearson's test requires.
     /// Returns (statistic, critical value at significance 1e-3).
-    pub fn test(
-        samples: usize,
-        sample: &dyn Fn(usize) -> Option<DVec3>,
-        pdf: &dyn Fn(DVec3) -> f64,
-    ) -> (f64, f64) {
+    pub fn test(samples: usize, sample: &dyn Fn(usize) -> Option<DVec3>, pdf: &dyn Fn(DVec3) -> f64) -> (f64, f64) {
         let mut observed = vec![0.0; THETA_CELLS * PHI_CELLS];
         for i in 0..samples {
             if let Some(w) = sample(i) {
                 observed[cell_of(w)] += 1.0;
             }
         }
-        let expected: Vec<f64> = expected(pdf)
-            .into_iter()
-            .map(|p| p * samples as f64)
-            .collect();
+        let expected: Vec<f64> = expected(pdf).into_iter().map(|p| p * samples as f64).collect();
         let mut order: Vec<usize> = (0..expected.len()).collect();
         order.sort_by(|&a, &b| expected[a].total_cmp(&expected[b]));
         let (mut stat, mut dof) = (0.0, 0usize);
@@ -190,10 +179,7 @@ pub(crate) mod chi2 {
             dof += 1;
         } else {
             // Too little pooled mass to test; it must still be (nearly) empty.
-            assert!(
-                pool_obs <= pool_exp + 5.0,
-                "{pool_obs} samples where {pool_exp} expected"
-            );
+            assert!(pool_obs <= pool_exp + 5.0, "{pool_obs} samples where {pool_exp} expected");
         }
         let k = (dof - 1) as f64;
         let z = 3.090_232; // standard normal quantile at 1 − 1e-3
@@ -254,27 +240,19 @@ mod tests {
         for cos_max in [0.0, 0.5, 0.9] {
             let omc = 1.0 - cos_max;
             let pdf = |w: DVec3| {
-                if w.z >= cos_max {
-                    uniform_cone_pdf(omc)
-                } else {
-                    0.0
-                }
+                if w.z >= cos_max { uniform_cone_pdf(omc) } else { 0.0 }
             };
             let (integral, err) = integral_over_sphere(pdf, 400_000);
-            assert!(
-                (integral - 1.0).abs() < 5.0 * err,
-                "cos_max {cos_max}: {integral} ± {err}"
-            );
+            assert!((integral - 1.0).abs() < 5.0 * err, "cos_max {cos_max}: {integral} ± {err}");
         }
     }
 
     #[test]
     fn cosine_sampler_chi2() {
-        let (stat, critical) = chi2::test(
-            1_000_000,
-            &|i| Some(square_to_cosine_hemisphere(stream(i).next_2d())),
-            &|w| cosine_hemisphere_pdf(w.z),
-        );
+        let (stat, critical) =
+            chi2::test(1_000_000, &|i| Some(square_to_cosine_hemisphere(stream(i).next_2d())), &|w| {
+                cosine_hemisphere_pdf(w.z)
+            });
         assert!(stat < critical, "χ² = {stat} ≥ {critical}");
     }
 
@@ -284,17 +262,10 @@ mod tests {
         // midpoint rule integrates the discontinuous pdf exactly.
         let cos_max: f64 = 36f64.to_radians().cos();
         let omc = 1.0 - cos_max;
-        let (stat, critical) = chi2::test(
-            1_000_000,
-            &|i| Some(square_to_uniform_cone(stream(i).next_2d(), omc)),
-            &|w| {
-                if w.z >= cos_max {
-                    uniform_cone_pdf(omc)
-                } else {
-                    0.0
-                }
-            },
-        );
+        let (stat, critical) =
+            chi2::test(1_000_000, &|i| Some(square_to_uniform_cone(stream(i).next_2d(), omc)), &|w| {
+                if w.z >= cos_max { uniform_cone_pdf(omc) } else { 0.0 }
+            });
         assert!(stat < critical, "χ² = {stat} ≥ {critical}");
     }
 

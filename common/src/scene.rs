@@ -42,11 +42,7 @@ pub enum ShapeSpec {
     Sphere { center: [f64; 3], radius: f64 },
     /// The parallelogram corner + a·edge_u + b·edge_v, a, b in [0, 1];
     /// it faces (and an emitting quad emits) along edge_u × edge_v.
-    Quad {
-        corner: [f64; 3],
-        edge_u: [f64; 3],
-        edge_v: [f64; 3],
-    },
+    Quad { corner: [f64; 3], edge_u: [f64; 3], edge_v: [f64; 3] },
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -75,19 +71,11 @@ pub enum SceneError {
     #[error("{path}: {reason}")]
     Invalid { path: String, reason: String },
     #[error("scene JSON at {path} (line {line}, column {column}): {reason}")]
-    Syntax {
-        path: String,
-        line: usize,
-        column: usize,
-        reason: String,
-    },
+    Syntax { path: String, line: usize, column: usize, reason: String },
 }
 
 fn invalid(path: impl Into<String>, reason: impl Into<String>) -> SceneError {
-    SceneError::Invalid {
-        path: path.into(),
-        reason: reason.into(),
-    }
+    SceneError::Invalid { path: path.into(), reason: reason.into() }
 }
 
 /// Most objects a scene may hold (intersection is a linear scan).
@@ -124,12 +112,7 @@ impl SceneSpec {
         let spec: SceneSpec = serde_path_to_error::deserialize(de).map_err(|e| {
             let path = e.path().to_string();
             let inner = e.into_inner();
-            SceneError::Syntax {
-                path,
-                line: inner.line(),
-                column: inner.column(),
-                reason: inner.to_string(),
-            }
+            SceneError::Syntax { path, line: inner.line(), column: inner.column(), reason: inner.to_string() }
         })?;
         spec.validate()
     }
@@ -141,31 +124,19 @@ impl SceneSpec {
         let up = vector("camera.up", c.up)?;
         let forward = look_at - look_from;
         if !(forward.length() > 0.0) {
-            return Err(invalid(
-                "camera.look_at",
-                "must differ from camera.look_from",
-            ));
+            return Err(invalid("camera.look_at", "must differ from camera.look_from"));
         }
         if !(forward.normalize().cross(up).length() > 1e-9) {
-            return Err(invalid(
-                "camera.up",
-                "must be non-zero and not parallel to the view direction",
-            ));
+            return Err(invalid("camera.up", "must be non-zero and not parallel to the view direction"));
         }
         if !(c.vfov_deg > 0.0 && c.vfov_deg < 180.0) {
-            return Err(invalid(
-                "camera.vfov_deg",
-                format!("must be in (0, 180) degrees, got {}", c.vfov_deg),
-            ));
+            return Err(invalid("camera.vfov_deg", format!("must be in (0, 180) degrees, got {}", c.vfov_deg)));
         }
         if self.objects.is_empty() {
             return Err(invalid("objects", "must hold at least one object"));
         }
         if self.objects.len() > MAX_OBJECTS {
-            return Err(invalid(
-                "objects",
-                format!("at most {MAX_OBJECTS} objects, got {}", self.objects.len()),
-            ));
+            return Err(invalid("objects", format!("at most {MAX_OBJECTS} objects, got {}", self.objects.len())));
         }
         let mut objects = Vec::with_capacity(self.objects.len());
         let mut lights = Vec::new();
@@ -175,55 +146,34 @@ impl SceneSpec {
                 ShapeSpec::Sphere { center, radius } => {
                     let center = vector(&at("shape.center"), *center)?;
                     if !(radius.is_finite() && *radius > 0.0) {
-                        return Err(invalid(
-                            at("shape.radius"),
-                            format!("must be > 0, got {radius}"),
-                        ));
+                        return Err(invalid(at("shape.radius"), format!("must be > 0, got {radius}")));
                     }
-                    Shape::Sphere(Sphere {
-                        center,
-                        radius: *radius,
-                    })
+                    Shape::Sphere(Sphere { center, radius: *radius })
                 }
-                ShapeSpec::Quad {
-                    corner,
-                    edge_u,
-                    edge_v,
-                } => {
+                ShapeSpec::Quad { corner, edge_u, edge_v } => {
                     let corner = vector(&at("shape.corner"), *corner)?;
                     let edge_u = vector(&at("shape.edge_u"), *edge_u)?;
                     let edge_v = vector(&at("shape.edge_v"), *edge_v)?;
-                    Shape::Quad(Quad::new(corner, edge_u, edge_v).ok_or_else(|| {
-                        invalid(
-                            at("shape.edge_v"),
-                            "edges must be non-zero and not parallel",
-                        )
-                    })?)
+                    Shape::Quad(
+                        Quad::new(corner, edge_u, edge_v)
+                            .ok_or_else(|| invalid(at("shape.edge_v"), "edges must be non-zero and not parallel"))?,
+                    )
                 }
             };
             let material = match &o.material {
-                MaterialSpec::Lambertian { albedo } => Material::Lambertian {
-                    albedo: reflectance(&at("material.albedo"), *albedo)?,
-                },
+                MaterialSpec::Lambertian { albedo } => {
+                    Material::Lambertian { albedo: reflectance(&at("material.albedo"), *albedo)? }
+                }
                 MaterialSpec::Metal { albedo, fuzz } => {
                     let albedo = reflectance(&at("material.albedo"), *albedo)?;
                     if !(0.0..=1.0).contains(fuzz) {
-                        return Err(invalid(
-                            at("material.fuzz"),
-                            format!("must be in [0, 1], got {fuzz}"),
-                        ));
+                        return Err(invalid(at("material.fuzz"), format!("must be in [0, 1], got {fuzz}")));
                     }
-                    Material::Metal {
-                        albedo,
-                        fuzz: *fuzz,
-                    }
+                    Material::Metal { albedo, fuzz: *fuzz }
                 }
                 MaterialSpec::Dielectric { ior } => {
                     if !(ior.is_finite() && *ior >= 1.0 && *ior <= 10.0) {
-                        return Err(invalid(
-                            at("material.ior"),
-                            format!("must be in [1, 10], got {ior}"),
-                        ));
+                        return Err(invalid(at("material.ior"), format!("must be in [1, 10], got {ior}")));
                     }
                     Material::Dielectric { ior: *ior }
                 }
@@ -239,17 +189,9 @@ impl SceneSpec {
                     Material::Emitter { radiance }
                 }
             };
-            objects.push(Object {
-                name: o.name.clone(),
-                shape,
-                material,
-            });
+            objects.push(Object { name: o.name.clone(), shape, material });
         }
-        Ok(Scene {
-            spec: self.clone(),
-            objects,
-            lights,
-        })
+        Ok(Scene { spec: self.clone(), objects, lights })
     }
 }
 
@@ -265,10 +207,7 @@ fn reflectance(path: &str, v: [f64; 3]) -> Result<Rgb, SceneError> {
     if v.iter().all(|x| (0.0..=1.0).contains(x)) {
         Ok(DVec3::from_array(v))
     } else {
-        Err(invalid(
-            path,
-            format!("each channel must be in [0, 1], got {v:?}"),
-        ))
+        Err(invalid(path, format!("each channel must be in [0, 1], got {v:?}")))
     }
 }
 
@@ -307,28 +246,28 @@ impl Scene {
         for (i, o) in self.objects.iter().enumerate() {
             if let Some(hit) = o.shape.intersect(ray, 0.0, t_max) {
                 t_max = hit.t_m;
-                best = Some(SceneHit {
-                    object: i as u32,
-                    hit,
-                });
+                best = Some(SceneHit { object: i as u32, hit });
             }
         }
         best
     }
 
-    /// Whether anything lies along the ray within (0, t_max_m).
+    /// Whether anything other than object `target` lies along the ray within
+    /// (0, t_max_m). The target (the light a shadow ray aims at) is skipped
+    /// rather than clipped by distance: near a sphere's silhouette its hit
+    /// distance is ill-conditioned, and a convex light cannot hide its own
+    /// sampled point.
     #[inline]
-    pub fn occluded(&self, ray: &Ray, t_max_m: f64) -> bool {
+    pub fn occluded(&self, ray: &Ray, t_max_m: f64, target: u32) -> bool {
         self.objects
             .iter()
-            .any(|o| o.shape.intersect(ray, 0.0, t_max_m).is_some())
+            .enumerate()
+            .any(|(i, o)| i as u32 != target && o.shape.intersect(ray, 0.0, t_max_m).is_some())
     }
 
     /// The seed's gilded room (DESIGN.md section 3), exactly.
     pub fn gilded_room() -> Scene {
-        gilded_room_spec()
-            .validate()
-            .expect("the built-in scene is valid")
+        gilded_room_spec().validate().expect("the built-in scene is valid")
     }
 }
 
@@ -352,41 +291,16 @@ pub fn gilded_room_spec() -> SceneSpec {
             sphere("floor", [0.0, -1000.0, 0.0], 1000.0, lambert(cream)),
             sphere("ceiling", [0.0, 1000.55, 0.0], 1000.0, lambert(cream)),
             sphere("back wall", [0.0, 0.0, -1000.55], 1000.0, lambert(cream)),
-            sphere(
-                "left wall",
-                [-1000.275, 0.0, 0.0],
-                1000.0,
-                lambert([0.55, 0.25, 0.10]),
-            ),
-            sphere(
-                "right wall",
-                [1000.275, 0.0, 0.0],
-                1000.0,
-                lambert([0.50, 0.35, 0.10]),
-            ),
+            sphere("left wall", [-1000.275, 0.0, 0.0], 1000.0, lambert([0.55, 0.25, 0.10])),
+            sphere("right wall", [1000.275, 0.0, 0.0], 1000.0, lambert([0.50, 0.35, 0.10])),
             sphere(
                 "gold sphere",
                 [-0.10, 0.10, -0.30],
                 0.10,
-                MaterialSpec::Metal {
-                    albedo: [1.00, 0.78, 0.35],
-                    fuzz: 0.02,
-                },
+                MaterialSpec::Metal { albedo: [1.00, 0.78, 0.35], fuzz: 0.02 },
             ),
-            sphere(
-                "satin-gold sphere",
-                [0.13, 0.08, -0.20],
-                0.08,
-                lambert([0.78, 0.58, 0.22]),
-            ),
-            sphere(
-                "emitter",
-                [0.0, 0.50, -0.30],
-                0.04,
-                MaterialSpec::Emitter {
-                    radiance: [50.0, 38.0, 18.0],
-                },
-            ),
+            sphere("satin-gold sphere", [0.13, 0.08, -0.20], 0.08, lambert([0.78, 0.58, 0.22])),
+            sphere("emitter", [0.0, 0.50, -0.30], 0.04, MaterialSpec::Emitter { radiance: [50.0, 38.0, 18.0] }),
         ],
     }
 }
@@ -403,9 +317,7 @@ mod tests {
     }
 
     fn error_of(json: &str) -> String {
-        SceneSpec::parse(json)
-            .expect_err("must be rejected")
-            .to_string()
+        SceneSpec::parse(json).expect_err("must be rejected").to_string()
     }
 
     #[test]
@@ -459,10 +371,7 @@ mod tests {
         ));
         // Internally tagged enums are buffered by serde, so the path stops at
         // the shape; the message names the offending value.
-        assert!(
-            e.contains("objects[1].shape") && e.contains("\"big\""),
-            "{e}"
-        );
+        assert!(e.contains("objects[1].shape") && e.contains("\"big\""), "{e}");
         let e = error_of(&with_object(
             r#"{"shape": {"type": "cube"}, "material": {"type": "lambertian", "albedo": [1,1,1]}}"#,
         ));

@@ -89,81 +89,45 @@ impl RenderSettingsSpec {
         let err = |field, reason: String| Err(SettingsError { field, reason });
         for (field, v) in [("width", self.width), ("height", self.height)] {
             if v == 0 || v > MAX_IMAGE_EDGE {
-                return err(
-                    field,
-                    format!("must be in 1..={MAX_IMAGE_EDGE} pixels, got {v}"),
-                );
+                return err(field, format!("must be in 1..={MAX_IMAGE_EDGE} pixels, got {v}"));
             }
         }
         if self.spp == 0 || self.spp > MAX_SPP {
             return err("spp", format!("must be in 1..={MAX_SPP}, got {}", self.spp));
         }
         if self.bins == 0 || self.bins > MAX_BINS {
-            return err(
-                "bins",
-                format!("must be in 1..={MAX_BINS}, got {}", self.bins),
-            );
+            return err("bins", format!("must be in 1..={MAX_BINS}, got {}", self.bins));
         }
         if !(self.dt_ps.is_finite() && self.dt_ps > 0.0 && self.dt_ps <= 1e12) {
-            return err(
-                "dt_ps",
-                format!(
-                    "must be a finite number of picoseconds in (0, 1e12], got {}",
-                    self.dt_ps
-                ),
-            );
+            return err("dt_ps", format!("must be a finite number of picoseconds in (0, 1e12], got {}", self.dt_ps));
         }
         if !(self.t0_ps.is_finite() && self.t0_ps.abs() <= 1e15) {
-            return err(
-                "t0_ps",
-                format!(
-                    "must be a finite number of picoseconds within ±1e15, got {}",
-                    self.t0_ps
-                ),
-            );
+            return err("t0_ps", format!("must be a finite number of picoseconds within ±1e15, got {}", self.t0_ps));
         }
         if !(self.sigma_ps.is_finite() && self.sigma_ps >= 0.0 && self.sigma_ps <= 1e12) {
             return err(
                 "sigma_ps",
-                format!(
-                    "must be a finite number of picoseconds in [0, 1e12], got {}",
-                    self.sigma_ps
-                ),
+                format!("must be a finite number of picoseconds in [0, 1e12], got {}", self.sigma_ps),
             );
         }
         if self.max_depth == 0 || self.max_depth > MAX_DEPTH {
-            return err(
-                "max_depth",
-                format!("must be in 1..={MAX_DEPTH}, got {}", self.max_depth),
-            );
+            return err("max_depth", format!("must be in 1..={MAX_DEPTH}, got {}", self.max_depth));
         }
-        let bins =
-            TimeBins::new(self.t0_ps * 1e-12, self.dt_ps * 1e-12, self.bins).ok_or_else(|| {
-                SettingsError {
-                    field: "dt_ps",
-                    reason: "does not form a valid time window".into(),
-                }
-            })?;
+        let bins = TimeBins::new(self.t0_ps * 1e-12, self.dt_ps * 1e-12, self.bins)
+            .ok_or_else(|| SettingsError { field: "dt_ps", reason: "does not form a valid time window".into() })?;
         let sigma_s = self.sigma_ps * 1e-12;
         let pulse = match self.pulse {
             _ if sigma_s == 0.0 => Pulse::Delta,
             PulseShape::Delta => Pulse::Delta,
             PulseShape::Gaussian => Pulse::Gaussian { sigma_s },
-            PulseShape::Box => Pulse::Box {
-                width_s: sigma_s * 12f64.sqrt(),
-            },
+            PulseShape::Box => Pulse::Box { width_s: sigma_s * 12f64.sqrt() },
         };
         let path = PathSettings {
             estimator: self.estimator,
             max_depth: self.max_depth,
             russian_roulette_after: RUSSIAN_ROULETTE_AFTER_BOUNCES,
         };
-        Ok(RenderSettings {
-            spec: self.clone(),
-            bins,
-            pulse,
-            path,
-        })
+        Ok(RenderSettings { spec: self.clone(), bins, pulse, path })
     }
 }
 
@@ -211,69 +175,15 @@ mod tests {
     #[test]
     fn each_bad_field_is_named() {
         let cases: Vec<(&str, RenderSettingsSpec)> = vec![
-            (
-                "width",
-                RenderSettingsSpec {
-                    width: 0,
-                    ..Default::default()
-                },
-            ),
-            (
-                "height",
-                RenderSettingsSpec {
-                    height: MAX_IMAGE_EDGE + 1,
-                    ..Default::default()
-                },
-            ),
-            (
-                "spp",
-                RenderSettingsSpec {
-                    spp: 0,
-                    ..Default::default()
-                },
-            ),
-            (
-                "bins",
-                RenderSettingsSpec {
-                    bins: 0,
-                    ..Default::default()
-                },
-            ),
-            (
-                "dt_ps",
-                RenderSettingsSpec {
-                    dt_ps: f64::NAN,
-                    ..Default::default()
-                },
-            ),
-            (
-                "dt_ps",
-                RenderSettingsSpec {
-                    dt_ps: -40.0,
-                    ..Default::default()
-                },
-            ),
-            (
-                "t0_ps",
-                RenderSettingsSpec {
-                    t0_ps: f64::INFINITY,
-                    ..Default::default()
-                },
-            ),
-            (
-                "sigma_ps",
-                RenderSettingsSpec {
-                    sigma_ps: -1.0,
-                    ..Default::default()
-                },
-            ),
-            (
-                "max_depth",
-                RenderSettingsSpec {
-                    max_depth: 0,
-                    ..Default::default()
-                },
-            ),
+            ("width", RenderSettingsSpec { width: 0, ..Default::default() }),
+            ("height", RenderSettingsSpec { height: MAX_IMAGE_EDGE + 1, ..Default::default() }),
+            ("spp", RenderSettingsSpec { spp: 0, ..Default::default() }),
+            ("bins", RenderSettingsSpec { bins: 0, ..Default::default() }),
+            ("dt_ps", RenderSettingsSpec { dt_ps: f64::NAN, ..Default::default() }),
+            ("dt_ps", RenderSettingsSpec { dt_ps: -40.0, ..Default::default() }),
+            ("t0_ps", RenderSettingsSpec { t0_ps: f64::INFINITY, ..Default::default() }),
+            ("sigma_ps", RenderSettingsSpec { sigma_ps: -1.0, ..Default::default() }),
+            ("max_depth", RenderSettingsSpec { max_depth: 0, ..Default::default() }),
         ];
         for (field, spec) in cases {
             let e = spec.validate().expect_err(field);
@@ -285,24 +195,16 @@ mod tests {
     #[test]
     fn zero_sigma_is_a_delta_pulse() {
         for pulse in [PulseShape::Gaussian, PulseShape::Box, PulseShape::Delta] {
-            let s = RenderSettingsSpec {
-                sigma_ps: 0.0,
-                pulse,
-                ..Default::default()
-            }
-            .validate()
-            .expect("valid");
+            let s = RenderSettingsSpec { sigma_ps: 0.0, pulse, ..Default::default() }.validate().expect("valid");
             assert_eq!(*s.pulse(), Pulse::Delta);
         }
     }
 
     #[test]
     fn json_rejects_unknown_fields() {
-        let e =
-            serde_json::from_str::<RenderSettingsSpec>(r#"{"widht": 10}"#).expect_err("unknown");
+        let e = serde_json::from_str::<RenderSettingsSpec>(r#"{"widht": 10}"#).expect_err("unknown");
         assert!(e.to_string().contains("widht"), "{e}");
-        let ok: RenderSettingsSpec =
-            serde_json::from_str(r#"{"width": 10, "estimator": "brute"}"#).expect("ok");
+        let ok: RenderSettingsSpec = serde_json::from_str(r#"{"width": 10, "estimator": "brute"}"#).expect("ok");
         assert_eq!(ok.estimator, Estimator::Brute);
     }
 }

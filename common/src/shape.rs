@@ -41,15 +41,7 @@ impl Quad {
             return None;
         }
         let normal = n / area_m2;
-        Some(Quad {
-            corner,
-            edge_u,
-            edge_v,
-            normal,
-            w: n / n.dot(n),
-            plane_offset: normal.dot(corner),
-            area_m2,
-        })
+        Some(Quad { corner, edge_u, edge_v, normal, w: n / n.dot(n), plane_offset: normal.dot(corner), area_m2 })
     }
 
     pub fn corner(&self) -> DVec3 {
@@ -149,11 +141,7 @@ impl Sphere {
             return None;
         };
         let point = ray.at(t);
-        Some(ShapeHit {
-            t_m: t,
-            point,
-            normal: (point - self.center) / self.radius,
-        })
+        Some(ShapeHit { t_m: t, point, normal: (point - self.center) / self.radius })
     }
 
     fn cone_from(&self, reference: DVec3) -> Option<(DVec3, f64, f64)> {
@@ -182,18 +170,11 @@ impl Sphere {
         let distance_m = (dc * cos_theta - disc.sqrt()).max(0.0);
         let point = reference + wi * distance_m;
         let normal = (point - self.center).normalize();
-        Some(ShapeSample {
-            point,
-            normal,
-            wi,
-            distance_m,
-            pdf: uniform_cone_pdf(omc),
-        })
+        Some(ShapeSample { point, normal, wi, distance_m, pdf: uniform_cone_pdf(omc) })
     }
 
     fn pdf_toward(&self, reference: DVec3) -> f64 {
-        self.cone_from(reference)
-            .map_or(0.0, |(_, _, omc)| uniform_cone_pdf(omc))
+        self.cone_from(reference).map_or(0.0, |(_, _, omc)| uniform_cone_pdf(omc))
     }
 }
 
@@ -215,11 +196,7 @@ impl Quad {
         if !(0.0..=1.0).contains(&a) || !(0.0..=1.0).contains(&b) {
             return None;
         }
-        Some(ShapeHit {
-            t_m: t,
-            point,
-            normal: self.normal,
-        })
+        Some(ShapeHit { t_m: t, point, normal: self.normal })
     }
 
     fn sample_toward(&self, reference: DVec3, u: DVec2) -> Option<ShapeSample> {
@@ -236,13 +213,7 @@ impl Quad {
             return None;
         }
         let pdf = d2 / (cos_light * self.area_m2);
-        Some(ShapeSample {
-            point,
-            normal: self.normal,
-            wi,
-            distance_m,
-            pdf,
-        })
+        Some(ShapeSample { point, normal: self.normal, wi, distance_m, pdf })
     }
 
     fn pdf_toward(&self, wi: DVec3, hit: &ShapeHit) -> f64 {
@@ -261,36 +232,19 @@ mod tests {
     use crate::sampling::{Frame, UNIFORM_SPHERE_PDF, chi2, square_to_uniform_sphere};
 
     fn ray(origin: DVec3, dir: DVec3) -> Ray {
-        Ray {
-            origin,
-            dir: dir.normalize(),
-        }
+        Ray { origin, dir: dir.normalize() }
     }
 
     #[test]
     fn sphere_hit_distance() {
-        let s = Sphere {
-            center: DVec3::new(0.0, 0.0, -5.0),
-            radius: 1.0,
-        };
-        let hit = s
-            .intersect(&ray(DVec3::ZERO, -DVec3::Z), 0.0, f64::INFINITY)
-            .expect("hit");
+        let s = Sphere { center: DVec3::new(0.0, 0.0, -5.0), radius: 1.0 };
+        let hit = s.intersect(&ray(DVec3::ZERO, -DVec3::Z), 0.0, f64::INFINITY).expect("hit");
         assert!((hit.t_m - 4.0).abs() < 1e-12);
         assert!((hit.normal - DVec3::Z).length() < 1e-12);
         // From inside, the far side.
-        let inside = s
-            .intersect(
-                &ray(DVec3::new(0.0, 0.0, -5.0), DVec3::X),
-                0.0,
-                f64::INFINITY,
-            )
-            .expect("hit");
+        let inside = s.intersect(&ray(DVec3::new(0.0, 0.0, -5.0), DVec3::X), 0.0, f64::INFINITY).expect("hit");
         assert!((inside.t_m - 1.0).abs() < 1e-12);
-        assert!(
-            s.intersect(&ray(DVec3::ZERO, DVec3::Z), 0.0, f64::INFINITY)
-                .is_none()
-        );
+        assert!(s.intersect(&ray(DVec3::ZERO, DVec3::Z), 0.0, f64::INFINITY).is_none());
     }
 
     /// A huge sphere wall seen from close by: the distance to a 1e5 m sphere
@@ -299,63 +253,31 @@ mod tests {
     #[test]
     fn huge_sphere_is_precise() {
         for radius in [1e3, 1e5, 1e7] {
-            let s = Sphere {
-                center: DVec3::new(0.0, -radius, 0.0),
-                radius,
-            };
+            let s = Sphere { center: DVec3::new(0.0, -radius, 0.0), radius };
             let origin = DVec3::new(0.0, 1.0, 0.0);
-            let hit = s
-                .intersect(&ray(origin, -DVec3::Y), 0.0, f64::INFINITY)
-                .expect("hit");
-            assert!(
-                (hit.t_m - 1.0).abs() < 1e-9 * radius.max(1.0).sqrt(),
-                "radius {radius}: {}",
-                hit.t_m
-            );
+            let hit = s.intersect(&ray(origin, -DVec3::Y), 0.0, f64::INFINITY).expect("hit");
+            assert!((hit.t_m - 1.0).abs() < 1e-9 * radius.max(1.0).sqrt(), "radius {radius}: {}", hit.t_m);
             let slanted = ray(origin, DVec3::new(1.0, -1.0, 0.0));
             let hit = s.intersect(&slanted, 0.0, f64::INFINITY).expect("hit");
             // Exact for a plane is sqrt(2); the sphere's curvature adds ~1/(2R).
-            assert!(
-                (hit.t_m - 2f64.sqrt()).abs() < 2.0 / radius + 1e-7,
-                "radius {radius}: {}",
-                hit.t_m
-            );
+            assert!((hit.t_m - 2f64.sqrt()).abs() < 2.0 / radius + 1e-7, "radius {radius}: {}", hit.t_m);
         }
     }
 
     #[test]
     fn quad_hit_and_miss() {
-        let q = Quad::new(
-            DVec3::new(-1.0, -1.0, -2.0),
-            DVec3::new(2.0, 0.0, 0.0),
-            DVec3::new(0.0, 2.0, 0.0),
-        )
-        .expect("quad");
+        let q = Quad::new(DVec3::new(-1.0, -1.0, -2.0), DVec3::new(2.0, 0.0, 0.0), DVec3::new(0.0, 2.0, 0.0))
+            .expect("quad");
         assert!((q.area_m2() - 4.0).abs() < 1e-12);
-        let hit = q
-            .intersect(&ray(DVec3::ZERO, -DVec3::Z), 0.0, f64::INFINITY)
-            .expect("hit");
+        let hit = q.intersect(&ray(DVec3::ZERO, -DVec3::Z), 0.0, f64::INFINITY).expect("hit");
         assert!((hit.t_m - 2.0).abs() < 1e-12);
-        assert!(
-            q.intersect(
-                &ray(DVec3::ZERO, DVec3::new(0.7, 0.0, -1.0)),
-                0.0,
-                f64::INFINITY
-            )
-            .is_none()
-        );
-        assert!(
-            q.intersect(&ray(DVec3::ZERO, DVec3::X), 0.0, f64::INFINITY)
-                .is_none()
-        );
+        assert!(q.intersect(&ray(DVec3::ZERO, DVec3::new(0.7, 0.0, -1.0)), 0.0, f64::INFINITY).is_none());
+        assert!(q.intersect(&ray(DVec3::ZERO, DVec3::X), 0.0, f64::INFINITY).is_none());
         assert!(Quad::new(DVec3::ZERO, DVec3::X, DVec3::X * 2.0).is_none());
     }
 
     fn light_sphere() -> Shape {
-        Shape::Sphere(Sphere {
-            center: DVec3::new(0.3, 0.2, 1.0),
-            radius: 0.4,
-        })
+        Shape::Sphere(Sphere { center: DVec3::new(0.3, 0.2, 1.0), radius: 0.4 })
     }
 
     /// Sampled points lie on the sphere, are visible along wi from the
@@ -363,23 +285,12 @@ mod tests {
     #[test]
     fn sphere_samples_lie_on_sphere() {
         let shape = light_sphere();
-        let Shape::Sphere(s) = &shape else {
-            unreachable!()
-        };
+        let Shape::Sphere(s) = &shape else { unreachable!() };
         for i in 0..10_000 {
-            let smp = shape
-                .sample_toward(DVec3::ZERO, SampleStream::new(5, i, 0).next_2d())
-                .expect("outside");
+            let smp = shape.sample_toward(DVec3::ZERO, SampleStream::new(5, i, 0).next_2d()).expect("outside");
             assert!(((smp.point - s.center).length() - s.radius).abs() < 1e-9);
-            let hit = shape
-                .intersect(&ray(DVec3::ZERO, smp.wi), 0.0, f64::INFINITY)
-                .expect("visible");
-            assert!(
-                (hit.t_m - smp.distance_m).abs() < 1e-6,
-                "{} vs {}",
-                hit.t_m,
-                smp.distance_m
-            );
+            let hit = shape.intersect(&ray(DVec3::ZERO, smp.wi), 0.0, f64::INFINITY).expect("visible");
+            assert!((hit.t_m - smp.distance_m).abs() < 1e-6, "{} vs {}", hit.t_m, smp.distance_m);
             assert!((shape.pdf_toward(DVec3::ZERO, smp.wi, &hit) - smp.pdf).abs() < 1e-9 * smp.pdf);
         }
     }
@@ -392,10 +303,7 @@ mod tests {
     fn sphere_light_sampler_chi2() {
         let axis = DVec3::new(0.3, 0.2, 1.0).normalize();
         let distance = 1.3;
-        let shape = Shape::Sphere(Sphere {
-            center: axis * distance,
-            radius: distance * 36f64.to_radians().sin(),
-        });
+        let shape = Shape::Sphere(Sphere { center: axis * distance, radius: distance * 36f64.to_radians().sin() });
         let frame = Frame::from_normal(axis);
         let reference = DVec3::ZERO;
         let (stat, critical) = chi2::test(
@@ -421,12 +329,7 @@ mod tests {
     #[test]
     fn light_pdfs_integrate_to_one() {
         let quad = Shape::Quad(
-            Quad::new(
-                DVec3::new(-0.5, 1.0, -0.5),
-                DVec3::new(1.0, 0.0, 0.0),
-                DVec3::new(0.0, 0.0, 1.0),
-            )
-            .expect("quad"),
+            Quad::new(DVec3::new(-0.5, 1.0, -0.5), DVec3::new(1.0, 0.0, 0.0), DVec3::new(0.0, 0.0, 1.0)).expect("quad"),
         );
         for shape in [light_sphere(), quad] {
             let n = 2_000_000;

@@ -1,0 +1,88 @@
+//! Sampling is a pure function of (seed, pixel, sample): batch splits, retries,
+//! tilings and thread counts do not change any sample (issue 2, check 6).
+
+use crate::support::settings;
+use lux_common::chunk::{ChunkInfo, encode_chunk};
+use lux_common::histogram::TileHistogram;
+use lux_common::job::{SampleRange, TileRect, Unit};
+use lux_common::render::render_unit;
+use lux_common::scene::Scene;
+use lux_common::settings::{RenderSettings, RenderSettingsSpec};
+
+fn small() -> RenderSettings {
+    settings(RenderSettingsSpec { width: 80, height: 60, spp: 64, ..Default::default() })
+}
+
+fn unit(tile: TileRect, start: u64, count: u64) -> Unit {
+    Unit { index: 0, tile, samples: SampleRange { start, count } }
+}
+
+const TILE: TileRect = TileRect { x0: 16, y0: 8, width: 32, height: 24 };
+
+/// One batch of 64 spp equals four batches of 16 summed. The two differ only
+/// in f64 summation order: a per-value relative error of a few ulps of the
+/// larger sum, so 1e-12 relative is a wide margin.
+#[test]
+fn one_batch_equals_four_summed() {
+    let scene = Scene::gilded_room();
+    let s = small();
+    let whole = render_unit(&scene, &s, &unit(TILE, 0, 64)).expect("render");
+    let mut summed = TileHistogram::new(TILE, s.bins().count());
+    for b in 0..4 {
+        summed.accumulate(&render_unit(&scene, &s, &unit(TILE, b * 16, 16)).expect("render"));
+    }
+    let mut nonzero = 0;
+    for (a, b) in whole.data().iter().zip(summed.data()) {
+        assert!((a - b).abs() <= 1e-12 * a.abs().max(b.abs()), "{a} vs {b}");
+        nonzero += (*a > 0.0) as usize;
+    }
+    assert!(nonzero > 10_000, "the tile is lit ({nonzero} values)");
+}
+
+/// Rendering a unit twice gives identical histograms and identical chunk bytes.
+#[test]
+fn rerendering_a_unit_gives_identical_bytes() {
+    let scene = Scene::gilded_room();
+    let s = small();
+    let u = unit(TILE, 16, 8);
+    let a = render_unit(&scene, &s, &u).expect("render");
+    let b = render_unit(&scene, &s, &u).expect("render");
+    assert!(a.data().iter().zip(b.data()).all(|(x, y)| x.to_bits() == y.to_bits()));
+    let info = ChunkInfo { job_id: "job-1".into(), unit: u, frame_width: 80, frame_height: 60, bins: 200 };
+    let (bytes_a, bytes_b) =
+        (encode_chunk(&a, &info, 50).expect("encode"), encode_chunk(&b, &info, 50).expect("encode"));
+    assert!(bytes_a == bytes_b, "chunk bytes differ");
+}
+
+/// The thread count does not change a bit: each pixel's samples are summed
+/// in order on one thread.
+#[test]
+fn thread_count_does_not_matter() {
+    let scene = Scene::gilded_room();
+    let s = small();
+    let u = unit(TILE, 0, 4);
+    let with_threads = |n| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(n).build().expect("pool");
+        pool.install(|| render_unit(&scene, &s, &u).expect("render"))
+    };
+    let one = with_threads(1);
+    let three = with_threads(3);
+    assert!(one.data().iter().zip(three.data()).all(|(x, y)| x.to_bits() == y.to_bits()));
+}
+
+/// A pixel's samples do not depend on the tile it is rendered in.
+#[test]
+fn tiling_does_not_matter() {
+    let scene = Scene::gilded_room();
+    let s = small();
+    let big = render_unit(&scene, &s, &unit(TILE, 0, 4)).expect("render");
+    let small_tile = TileRect { x0: 30, y0: 20, width: 5, height: 3 };
+    let part = render_unit(&scene, &s, &unit(small_tile, 0, 4)).expect("render");
+    for y in 0..3 {
+        for x in 0..5 {
+            let a = big.pixel(x + 30 - TILE.x0, y + 20 - TILE.y0);
+            let b = part.pixel(x, y);
+            assert!(a.iter().zip(b).all(|(p, q)| p.to_bits() == q.to_bits()));
+        }
+    }
+}

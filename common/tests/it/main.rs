@@ -1,0 +1,8 @@
+//! Integration tests of the transient core: physics against geometry and
+//! closed forms, determinism, and the EXR chunk codec.
+
+mod chunk;
+mod determinism;
+mod estimators;
+mod physics;
+mod support;
