@@ -46,7 +46,7 @@ fn channel_mut<'a>(image: &'a mut ChunkImage, name: &str) -> &'a mut AnyChannel<
         .layer_data
         .iter_mut()
         .flat_map(|l| l.channel_data.list.iter_mut())
-        .find(|c| c.name == name)
+        .find(|c| c.name == *name)
         .expect("channel exists")
 }
 
