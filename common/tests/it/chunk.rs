@@ -121,7 +121,7 @@ fn wrong_frame_is_rejected() {
 fn missing_channel_is_rejected() {
     let bytes = altered(|image| {
         let list = &mut image.layer_data[0].channel_data.list;
-        list.retain(|c| c.name != "t0003.G");
+        list.retain(|c| c.name != *"t0003.G");
     });
     assert_eq!(decode_err(&bytes), ChunkError::MissingChannel("t0003.G".into()));
 }
