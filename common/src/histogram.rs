@@ -1,6 +1,7 @@
 //! The tile histogram: tile × bins × RGB sums of sample contributions, in f64.
 
 use crate::job::TileRect;
+use rayon::prelude::*;
 
 /// Per-pixel time histograms of one tile. Layout is pixel-major with each
 /// pixel's bins contiguous (`[(y·w + x)·bins + k]·3 + channel`), matching the
@@ -20,7 +21,12 @@ pub struct TileHistogram {
 
 impl TileHistogram {
     pub fn new(rect: TileRect, bins: u32) -> TileHistogram {
-        TileHistogram { rect, bins, data: vec![0.0; rect.pixel_count() * bins as usize * 3], dropped: 0 }
+        // Zeroed on rayon's pool: a 64×64×200-bin tile is 20 MB, and zeroing
+        // it on one thread left the other cores idle between units.
+        let len = rect.pixel_count() * bins as usize * 3;
+        let mut data = Vec::with_capacity(len);
+        data.par_extend(rayon::iter::repeat_n(0.0, len));
+        TileHistogram { rect, bins, data, dropped: 0 }
     }
 
     /// From raw data in this type's layout; `None` if the length is wrong.

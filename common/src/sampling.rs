@@ -36,20 +36,77 @@ impl Frame {
 }
 
 /// Shirley–Chiu concentric map of [0,1)² onto the unit disk (area preserving).
+#[inline]
 pub fn square_to_concentric_disk(u: DVec2) -> DVec2 {
     let o = 2.0 * u - DVec2::ONE;
     if o.x == 0.0 && o.y == 0.0 {
         return DVec2::ZERO;
     }
-    let (r, theta) = if o.x.abs() > o.y.abs() {
-        (o.x, FRAC_PI_4 * (o.y / o.x))
+    // The map's angle is π/4·ratio with |ratio| ≤ 1; the second wedge is a
+    // quarter turn away, where cos and sin swap.
+    if o.x.abs() > o.y.abs() {
+        let (sin, cos) = sin_cos_quarter(FRAC_PI_4 * (o.y / o.x));
+        DVec2::new(o.x * cos, o.x * sin)
     } else {
-        (o.y, 2.0 * FRAC_PI_4 - FRAC_PI_4 * (o.x / o.y))
-    };
-    DVec2::new(r * theta.cos(), r * theta.sin())
+        let (sin, cos) = sin_cos_quarter(FRAC_PI_4 * (o.x / o.y));
+        DVec2::new(o.y * sin, o.y * cos)
+    }
 }
 
+/// sin and cos of |x| ≤ π/4 by their Taylor series to x¹⁷ and x¹⁶: the
+/// first omitted terms (x¹⁹/19! ≈ 1e-19, x¹⁸/18! ≈ 3e-18) are below half an
+/// ulp of results near 0.7. Evaluated in Estrin's scheme (short dependency
+/// chains): the camera-path hot loop calls this once per diffuse bounce,
+/// where libm's general-range sincos cost several times more.
+#[inline]
+pub fn sin_cos_quarter(x: f64) -> (f64, f64) {
+    debug_assert!(x.abs() <= FRAC_PI_4 * (1.0 + 1e-12));
+    let z = x * x;
+    (x * estrin9(&SIN_COEFFICIENTS, z), estrin9(&COS_COEFFICIENTS, z))
+}
+
+/// Σ c[k]·z^k for k = 0..9.
+#[inline(always)]
+fn estrin9(c: &[f64; 9], z: f64) -> f64 {
+    let z2 = z * z;
+    let z4 = z2 * z2;
+    // Plain products, not mul_add: without a guaranteed FMA unit (baseline
+    // x86-64) mul_add is a slow library call.
+    let p01 = c[1] * z + c[0];
+    let p23 = c[3] * z + c[2];
+    let p45 = c[5] * z + c[4];
+    let p67 = c[7] * z + c[6];
+    let p03 = p23 * z2 + p01;
+    let p47 = p67 * z2 + p45;
+    (c[8] * z4) * z4 + (p47 * z4 + p03)
+}
+
+/// (−1)^k / (2k+1)! and (−1)^k / (2k)!, k = 0..9.
+const SIN_COEFFICIENTS: [f64; 9] = [
+    1.0,
+    -1.0 / 6.0,
+    1.0 / 120.0,
+    -1.0 / 5040.0,
+    1.0 / 362_880.0,
+    -1.0 / 39_916_800.0,
+    1.0 / 6_227_020_800.0,
+    -1.0 / 1_307_674_368_000.0,
+    1.0 / 355_687_428_096_000.0,
+];
+const COS_COEFFICIENTS: [f64; 9] = [
+    1.0,
+    -1.0 / 2.0,
+    1.0 / 24.0,
+    -1.0 / 720.0,
+    1.0 / 40_320.0,
+    -1.0 / 3_628_800.0,
+    1.0 / 479_001_600.0,
+    -1.0 / 87_178_291_200.0,
+    1.0 / 20_922_789_888_000.0,
+];
+
 /// Cosine-weighted direction on the hemisphere around +z.
+#[inline]
 pub fn square_to_cosine_hemisphere(u: DVec2) -> DVec3 {
     let d = square_to_concentric_disk(u);
     let z = (1.0 - d.length_squared()).max(0.0).sqrt();
@@ -282,6 +339,20 @@ mod tests {
             &|w| cosine_hemisphere_pdf(w.z),
         );
         assert!(stat > critical, "χ² = {stat} < {critical}");
+    }
+
+    #[test]
+    fn quarter_sin_cos_matches_libm() {
+        for i in 0..=10_000 {
+            let x = FRAC_PI_4 * (i as f64 / 5_000.0 - 1.0);
+            let (s, c) = sin_cos_quarter(x);
+            assert!(
+                (s - x.sin()).abs() <= 2.0 * f64::EPSILON * x.sin().abs().max(1e-300),
+                "sin {x}: {s} vs {}",
+                x.sin()
+            );
+            assert!((c - x.cos()).abs() <= 2.0 * f64::EPSILON, "cos {x}: {c} vs {}", x.cos());
+        }
     }
 
     #[test]

@@ -96,6 +96,9 @@ pub struct Scene {
     objects: Vec<Object>,
     /// Indices into `objects` of the emitters.
     lights: Vec<u32>,
+    /// The shapes again, by kind and packed, for the closest-hit loop.
+    spheres: Vec<(Sphere, u32)>,
+    quads: Vec<(Quad, u32)>,
 }
 
 /// Where a ray meets the scene.
@@ -191,7 +194,15 @@ impl SceneSpec {
             };
             objects.push(Object { name: o.name.clone(), shape, material });
         }
-        Ok(Scene { spec: self.clone(), objects, lights })
+        let mut spheres = Vec::new();
+        let mut quads = Vec::new();
+        for (i, o) in objects.iter().enumerate() {
+            match &o.shape {
+                Shape::Sphere(s) => spheres.push((s.clone(), i as u32)),
+                Shape::Quad(q) => quads.push((q.clone(), i as u32)),
+            }
+        }
+        Ok(Scene { spec: self.clone(), objects, lights, spheres, quads })
     }
 }
 
@@ -241,15 +252,21 @@ impl Scene {
     /// Nearest hit along the ray with distance in (0, t_max_m).
     #[inline]
     pub fn intersect(&self, ray: &Ray, t_max_m: f64) -> Option<SceneHit> {
-        let mut best: Option<SceneHit> = None;
+        let mut best: Option<u32> = None;
         let mut t_max = t_max_m;
-        for (i, o) in self.objects.iter().enumerate() {
-            if let Some(hit) = o.shape.intersect(ray, 0.0, t_max) {
-                t_max = hit.t_m;
-                best = Some(SceneHit { object: i as u32, hit });
+        for (sphere, i) in &self.spheres {
+            if let Some(t) = sphere.hit_distance(ray, 0.0, t_max) {
+                t_max = t;
+                best = Some(*i);
             }
         }
-        best
+        for (quad, i) in &self.quads {
+            if let Some(t) = quad.hit_distance(ray, 0.0, t_max) {
+                t_max = t;
+                best = Some(*i);
+            }
+        }
+        best.map(|i| SceneHit { object: i, hit: self.objects[i as usize].shape.surface_at(ray, t_max) })
     }
 
     /// Whether anything other than object `target` lies along the ray within
@@ -259,10 +276,8 @@ impl Scene {
     /// sampled point.
     #[inline]
     pub fn occluded(&self, ray: &Ray, t_max_m: f64, target: u32) -> bool {
-        self.objects
-            .iter()
-            .enumerate()
-            .any(|(i, o)| i as u32 != target && o.shape.intersect(ray, 0.0, t_max_m).is_some())
+        self.spheres.iter().any(|(s, i)| *i != target && s.hit_distance(ray, 0.0, t_max_m).is_some())
+            || self.quads.iter().any(|(q, i)| *i != target && q.hit_distance(ray, 0.0, t_max_m).is_some())
     }
 
     /// The seed's gilded room (DESIGN.md section 3), exactly.

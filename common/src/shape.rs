@@ -88,10 +88,29 @@ impl Shape {
     /// Nearest hit with `t_min_m < t < t_max_m`.
     #[inline]
     pub fn intersect(&self, ray: &Ray, t_min_m: f64, t_max_m: f64) -> Option<ShapeHit> {
+        self.hit_distance(ray, t_min_m, t_max_m).map(|t| self.surface_at(ray, t))
+    }
+
+    /// Distance to the nearest hit with `t_min_m < t < t_max_m`, without
+    /// the hit point and normal (the scene's closest-hit loop needs those
+    /// only for the winner).
+    #[inline]
+    pub fn hit_distance(&self, ray: &Ray, t_min_m: f64, t_max_m: f64) -> Option<f64> {
         match self {
-            Shape::Sphere(s) => s.intersect(ray, t_min_m, t_max_m),
-            Shape::Quad(q) => q.intersect(ray, t_min_m, t_max_m),
+            Shape::Sphere(s) => s.hit_distance(ray, t_min_m, t_max_m),
+            Shape::Quad(q) => q.hit_distance(ray, t_min_m, t_max_m),
         }
+    }
+
+    /// The hit record at distance `t_m` along a ray known to hit.
+    #[inline]
+    pub fn surface_at(&self, ray: &Ray, t_m: f64) -> ShapeHit {
+        let point = ray.at(t_m);
+        let normal = match self {
+            Shape::Sphere(s) => (point - s.center) * (1.0 / s.radius),
+            Shape::Quad(q) => q.normal,
+        };
+        ShapeHit { t_m, point, normal }
     }
 
     /// Samples a direction from `reference` toward the shape. Spheres are
@@ -120,28 +139,37 @@ impl Sphere {
     /// the ray's closest approach, and the near root from c/q, so neither
     /// suffers cancellation with a 1 km wall seen from a metre away.
     #[inline]
-    pub fn intersect(&self, ray: &Ray, t_min_m: f64, t_max_m: f64) -> Option<ShapeHit> {
+    pub fn hit_distance(&self, ray: &Ray, t_min_m: f64, t_max_m: f64) -> Option<f64> {
         let f = ray.origin - self.center;
         let b = -f.dot(ray.dir);
-        let closest = f + b * ray.dir;
         let r2 = self.radius * self.radius;
+        let c = f.length_squared() - r2;
+        if c > 0.0 && (b <= 0.0 || b - self.radius >= t_max_m) {
+            return None; // outside, and heading away or farther than the best hit so far
+        }
+        let closest = f + b * ray.dir;
         let disc = r2 - closest.length_squared();
         if disc < 0.0 {
             return None;
         }
-        let c = f.length_squared() - r2;
         let q = b + disc.sqrt().copysign(b);
         let (t0, t1) = if q == 0.0 { (0.0, 0.0) } else { (c / q, q) };
         let (near, far) = if t0 <= t1 { (t0, t1) } else { (t1, t0) };
-        let t = if near > t_min_m && near < t_max_m {
-            near
+        if near > t_min_m && near < t_max_m {
+            Some(near)
         } else if far > t_min_m && far < t_max_m {
-            far
+            Some(far)
         } else {
-            return None;
-        };
-        let point = ray.at(t);
-        Some(ShapeHit { t_m: t, point, normal: (point - self.center) / self.radius })
+            None
+        }
+    }
+
+    #[inline]
+    pub fn intersect(&self, ray: &Ray, t_min_m: f64, t_max_m: f64) -> Option<ShapeHit> {
+        self.hit_distance(ray, t_min_m, t_max_m).map(|t| {
+            let point = ray.at(t);
+            ShapeHit { t_m: t, point, normal: (point - self.center) / self.radius }
+        })
     }
 
     fn cone_from(&self, reference: DVec3) -> Option<(DVec3, f64, f64)> {
@@ -181,6 +209,11 @@ impl Sphere {
 impl Quad {
     #[inline]
     pub fn intersect(&self, ray: &Ray, t_min_m: f64, t_max_m: f64) -> Option<ShapeHit> {
+        self.hit_distance(ray, t_min_m, t_max_m).map(|t| ShapeHit { t_m: t, point: ray.at(t), normal: self.normal })
+    }
+
+    #[inline]
+    pub fn hit_distance(&self, ray: &Ray, t_min_m: f64, t_max_m: f64) -> Option<f64> {
         let denom = self.normal.dot(ray.dir);
         if denom.abs() < 1e-14 {
             return None;
@@ -196,7 +229,7 @@ impl Quad {
         if !(0.0..=1.0).contains(&a) || !(0.0..=1.0).contains(&b) {
             return None;
         }
-        Some(ShapeHit { t_m: t, point, normal: self.normal })
+        Some(t)
     }
 
     fn sample_toward(&self, reference: DVec3, u: DVec2) -> Option<ShapeSample> {
