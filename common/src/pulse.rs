@@ -77,8 +77,9 @@ impl Pulse {
                 let Some((first, last)) = bin_range(bins, arrival_s, GAUSSIAN_WINDOW_SIGMAS * sigma_s) else {
                     return;
                 };
-                let scale = 1.0 / (sigma_s * std::f64::consts::SQRT_2);
-                let cdf = |t: f64| 0.5 * libm::erfc(-(t - arrival_s) * scale);
+                let inv_sigma = 1.0 / sigma_s;
+                let table = normal_cdf_table();
+                let cdf = |t: f64| table.cdf((t - arrival_s) * inv_sigma);
                 let mut lower = cdf(bins.edge_s(first));
                 for k in first..=last {
                     let upper = cdf(bins.edge_s(k + 1));
@@ -116,6 +117,60 @@ impl Pulse {
             Pulse::Gaussian { sigma_s } => -GAUSSIAN_WINDOW_SIGMAS * sigma_s,
             Pulse::Box { width_s } => -0.5 * width_s,
         }
+    }
+}
+
+/// The standard normal CDF Φ tabulated on [−8, 8] and interpolated by cubic
+/// Hermite segments with the exact density as slope. Interpolation error is
+/// below 1e-11 (step h = 1/128: h⁴/384 · max|Φ⁗| ≈ 5e-12), and a bin's
+/// weight is a difference of one interpolant, so a path's weights still sum
+/// exactly (to rounding) to Φ(last edge) − Φ(first edge). A table lookup is
+/// several times cheaper than erfc, and NEE deposits every diffuse vertex
+/// into ~20 bins.
+#[derive(Debug)]
+struct NormalCdfTable {
+    values: Vec<f64>,
+    densities: Vec<f64>,
+}
+
+const CDF_TABLE_RANGE: f64 = GAUSSIAN_WINDOW_SIGMAS;
+const CDF_TABLE_STEPS_PER_SIGMA: f64 = 128.0;
+
+fn normal_cdf_table() -> &'static NormalCdfTable {
+    static TABLE: std::sync::OnceLock<NormalCdfTable> = std::sync::OnceLock::new();
+    TABLE.get_or_init(|| {
+        let n = (2.0 * CDF_TABLE_RANGE * CDF_TABLE_STEPS_PER_SIGMA) as usize;
+        let z = |i: usize| -CDF_TABLE_RANGE + i as f64 / CDF_TABLE_STEPS_PER_SIGMA;
+        NormalCdfTable {
+            values: (0..=n).map(|i| exact_normal_cdf(z(i))).collect(),
+            densities: (0..=n).map(|i| (-0.5 * z(i) * z(i)).exp() / (2.0 * std::f64::consts::PI).sqrt()).collect(),
+        }
+    })
+}
+
+/// Φ(z) from erfc, accurate in both tails.
+fn exact_normal_cdf(z: f64) -> f64 {
+    0.5 * libm::erfc(-z / std::f64::consts::SQRT_2)
+}
+
+impl NormalCdfTable {
+    #[inline]
+    fn cdf(&self, z: f64) -> f64 {
+        let x = (z + CDF_TABLE_RANGE) * CDF_TABLE_STEPS_PER_SIGMA;
+        if !(x > 0.0) {
+            return 0.0;
+        }
+        let i = x as usize;
+        if i + 1 >= self.values.len() {
+            return 1.0;
+        }
+        let t = x - i as f64;
+        let h = 1.0 / CDF_TABLE_STEPS_PER_SIGMA;
+        let (p0, p1) = (self.values[i], self.values[i + 1]);
+        let (m0, m1) = (self.densities[i] * h, self.densities[i + 1] * h);
+        let t2 = t * t;
+        let t3 = t2 * t;
+        (2.0 * t3 - 3.0 * t2 + 1.0) * p0 + (t3 - 2.0 * t2 + t) * m0 + (-2.0 * t3 + 3.0 * t2) * p1 + (t3 - t2) * m1
     }
 }
 
@@ -172,6 +227,20 @@ mod tests {
             let s = total(Pulse::Box { width_s: width }, &bins, 4.01e-9);
             assert!((s - 1.0).abs() < 1e-12, "width {width}: {s}");
         }
+    }
+
+    #[test]
+    fn tabulated_cdf_matches_erfc() {
+        let table = normal_cdf_table();
+        let mut worst: f64 = 0.0;
+        for i in 0..=200_000 {
+            let z = -8.0 + 16.0 * i as f64 / 200_000.0 + 1e-7;
+            worst = worst.max((table.cdf(z) - exact_normal_cdf(z)).abs());
+        }
+        assert!(worst < 1e-11, "worst error {worst:e}");
+        assert_eq!(table.cdf(-9.0), 0.0);
+        assert_eq!(table.cdf(9.0), 1.0);
+        assert_eq!(table.cdf(f64::NAN), 0.0);
     }
 
     #[test]
