@@ -1,0 +1,111 @@
+//! The local render: coordinator and worker in one process, through the same store and chunk path as a cluster.
+
+use crate::finalize::{ExrPrecision, FinalReport, finalize};
+use crate::job::JobSpec;
+use crate::store::{Ingest, Store, atomic_write};
+use anyhow::Context;
+use indicatif::{ProgressBar, ProgressStyle};
+use lux_common::chunk::encode_chunk;
+use lux_common::render::render_unit;
+use serde::Serialize;
+use std::path::PathBuf;
+use std::time::Instant;
+
+#[derive(Debug, Clone)]
+pub struct LocalOptions {
+    pub out: PathBuf,
+    /// The store; a re-run with the same job resumes from it.
+    pub data: PathBuf,
+    pub precision: ExrPrecision,
+    pub video: bool,
+    pub progress_bar: bool,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct LocalSummary {
+    pub job_id: String,
+    pub units_total: usize,
+    /// Units found already merged (a resumed render).
+    pub units_resumed: usize,
+    pub camera_paths_traced: u64,
+    pub render_seconds: f64,
+    pub finalize_seconds: f64,
+    pub paths_per_second: f64,
+    pub peak_rss_bytes: Option<u64>,
+    pub out: PathBuf,
+    pub report: FinalReport,
+}
+
+/// Renders `spec` into `options.out`, resuming whatever the store already holds.
+pub fn render_local(spec: &JobSpec, options: &LocalOptions) -> anyhow::Result<LocalSummary> {
+    let store =
+        Store::open(&options.data).with_context(|| format!("opening the store at {}", options.data.display()))?;
+    let job = store.create_job(spec)?;
+    let missing = job.missing_units();
+    let (done_before, total) = job.progress();
+    tracing::info!(job = %job.job.id, units = total, resumed = done_before, "rendering locally");
+
+    let bar = if options.progress_bar { ProgressBar::new(total as u64) } else { ProgressBar::hidden() };
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} units, ETA {eta} {msg}")
+            .expect("valid template"),
+    );
+    bar.set_position(done_before as u64);
+    let started = Instant::now();
+    let mut paths = 0u64;
+    for unit in &missing {
+        let hist = render_unit(&job.job.scene, &job.job.settings, unit)?;
+        paths += unit.tile.pixel_count() as u64 * unit.samples.count;
+        let bytes = encode_chunk(&hist, &job.chunk_info(unit), job.shard_bins())?;
+        match job.ingest(unit.index, &bytes)? {
+            Ingest::Merged | Ingest::Duplicate => {}
+        }
+        bar.inc(1);
+    }
+    let render_seconds = started.elapsed().as_secs_f64();
+    bar.set_message("finalising");
+    let finalize_started = Instant::now();
+    let report = finalize(&job, &options.out, options.precision, options.video)?;
+    let finalize_seconds = finalize_started.elapsed().as_secs_f64();
+    bar.finish_and_clear();
+
+    let summary = LocalSummary {
+        job_id: job.job.id.clone(),
+        units_total: total,
+        units_resumed: done_before,
+        camera_paths_traced: paths,
+        render_seconds,
+        finalize_seconds,
+        paths_per_second: if render_seconds > 0.0 { paths as f64 / render_seconds } else { 0.0 },
+        peak_rss_bytes: peak_rss_bytes(),
+        out: options.out.clone(),
+        report,
+    };
+    let record = serde_json::json!({
+        "job_id": summary.job_id,
+        "spec": spec,
+        "shard_bins": job.shard_bins(),
+        "timings": { "render_seconds": render_seconds, "finalize_seconds": finalize_seconds },
+        "counts": {
+            "units": total,
+            "units_resumed": done_before,
+            "camera_paths_traced_this_run": paths,
+            "dropped_contributions": summary.report.dropped_contributions,
+        },
+        "exposure": summary.report.exposure,
+        "steady_exposure": summary.report.steady_exposure,
+        "energy_curve": summary.report.energy_curve,
+        "peak_rss_bytes": summary.peak_rss_bytes,
+        "video": summary.report.video,
+    });
+    atomic_write(&options.out.join("render.json"), serde_json::to_string_pretty(&record)?.as_bytes())?;
+    Ok(summary)
+}
+
+/// Peak resident set size of this process (Linux `VmHWM`).
+pub fn peak_rss_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
+}

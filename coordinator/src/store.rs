@@ -1,0 +1,387 @@
+//! The data directory: jobs, their time-bin-sharded accumulators, atomic writes and recovery.
+//!
+//! ```text
+//! DATA/jobs/<id>/job.json                   the job record, written once
+//! DATA/jobs/<id>/acc/s<shard>/t<tile>.acc   one accumulator per (shard, tile)
+//! DATA/jobs/<id>/cancelled                  present once cancelled
+//! ```
+//!
+//! Every file is written to a temporary name, fsynced, and renamed into
+//! place, so a crash leaves either the old or the new accumulator. Each
+//! accumulator lists the units merged into it, so a unit is merged into a
+//! shard at most once even if it is uploaded twice or the process dies
+//! between shards; on open, a job's progress is rebuilt from those lists.
+
+use crate::accumulator::{Accumulator, AccumulatorError, AccumulatorHeader};
+use crate::job::{Job, JobError, JobSpec};
+use lux_common::chunk::{ChunkError, ChunkInfo, decode_chunk};
+use lux_common::job::Unit;
+use serde::{Deserialize, Serialize};
+use std::fs;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// Default memory budget for one full-frame shard (W × H × bins-per-shard × 3 × f64).
+pub const DEFAULT_SHARD_BUDGET_BYTES: u64 = 256 << 20;
+
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    #[error("{0}")]
+    InvalidJob(#[from] JobError),
+    #[error("job {0} not found")]
+    UnknownJob(String),
+    #[error("unit {unit} is not in job {job} (which has {units} units)")]
+    UnknownUnit { job: String, unit: u32, units: usize },
+    #[error("job {0} is cancelled")]
+    Cancelled(String),
+    #[error("chunk rejected: {0}")]
+    Chunk(#[from] ChunkError),
+    #[error("{path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("{path}: {source}")]
+    Accumulator { path: PathBuf, source: AccumulatorError },
+    #[error("{path}: does not belong to this job or tile")]
+    ForeignAccumulator { path: PathBuf },
+    #[error("{path}: job record is unreadable: {reason}")]
+    Record { path: PathBuf, reason: String },
+}
+
+impl StoreError {
+    /// Whether the request was at fault (a 4xx), as opposed to the store.
+    pub fn is_client_error(&self) -> bool {
+        matches!(
+            self,
+            StoreError::InvalidJob(_)
+                | StoreError::UnknownJob(_)
+                | StoreError::UnknownUnit { .. }
+                | StoreError::Cancelled(_)
+                | StoreError::Chunk(_)
+        )
+    }
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> StoreError + '_ {
+    move |source| StoreError::Io { path: path.to_path_buf(), source }
+}
+
+/// Writes `bytes` to `path` atomically: temporary file, fsync, rename, fsync of the directory.
+pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    let dir = path.parent().expect("store paths have a parent");
+    fs::create_dir_all(dir).map_err(io(dir))?;
+    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("file");
+    let tmp = dir.join(format!(".{name}.tmp-{}-{}", std::process::id(), COUNTER.fetch_add(1, Ordering::Relaxed)));
+    let result = (|| {
+        let mut f = fs::File::create(&tmp).map_err(io(&tmp))?;
+        f.write_all(bytes).map_err(io(&tmp))?;
+        f.sync_all().map_err(io(&tmp))?;
+        fs::rename(&tmp, path).map_err(io(path))?;
+        fs::File::open(dir).and_then(|d| d.sync_all()).map_err(io(dir))
+    })();
+    if result.is_err() {
+        let _ = fs::remove_file(&tmp);
+    }
+    result
+}
+
+/// What is stored about a job besides its accumulators.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct JobRecord {
+    spec: JobSpec,
+    /// Bins per shard, fixed at creation (the accumulator files depend on it).
+    shard_bins: u32,
+}
+
+/// The result of handing a chunk to a job.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Ingest {
+    /// The unit's samples are now in every shard.
+    Merged,
+    /// The unit was already merged; nothing changed.
+    Duplicate,
+}
+
+/// One job's durable state and its progress, rebuilt from disk on open.
+#[derive(Debug)]
+pub struct JobStore {
+    pub job: Job,
+    dir: PathBuf,
+    shard_bins: u32,
+    units: Vec<Unit>,
+    done: Mutex<Vec<bool>>,
+    /// Serialises merges into the same tile's accumulators.
+    tile_locks: Vec<Mutex<()>>,
+}
+
+/// The data directory.
+#[derive(Debug, Clone)]
+pub struct Store {
+    root: PathBuf,
+    shard_budget_bytes: u64,
+}
+
+impl Store {
+    pub fn open(root: impl Into<PathBuf>) -> Result<Store, StoreError> {
+        Store::with_shard_budget(root, DEFAULT_SHARD_BUDGET_BYTES)
+    }
+
+    pub fn with_shard_budget(root: impl Into<PathBuf>, shard_budget_bytes: u64) -> Result<Store, StoreError> {
+        let root = root.into();
+        let jobs = root.join("jobs");
+        fs::create_dir_all(&jobs).map_err(io(&jobs))?;
+        Ok(Store { root, shard_budget_bytes })
+    }
+
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
+    fn job_dir(&self, id: &str) -> PathBuf {
+        self.root.join("jobs").join(id)
+    }
+
+    /// Creates the job, or opens it if the same spec was submitted before.
+    pub fn create_job(&self, spec: &JobSpec) -> Result<JobStore, StoreError> {
+        let job = spec.validate()?;
+        let dir = self.job_dir(&job.id);
+        let record_path = dir.join("job.json");
+        if !record_path.exists() {
+            let per_bin = job.settings.width() as u64 * job.settings.height() as u64 * 3 * 8;
+            let shard_bins = (self.shard_budget_bytes / per_bin).clamp(1, job.settings.bins().count() as u64) as u32;
+            let record = JobRecord { spec: spec.clone(), shard_bins };
+            atomic_write(&record_path, &serde_json::to_vec_pretty(&record).expect("a record serialises"))?;
+        }
+        JobStore::open(dir)
+    }
+
+    /// Opens an existing job.
+    pub fn open_job(&self, id: &str) -> Result<JobStore, StoreError> {
+        // Ids are hex hashes; anything else cannot name a job (and cannot escape the directory).
+        if id.is_empty() || !id.bytes().all(|b| b.is_ascii_hexdigit()) {
+            return Err(StoreError::UnknownJob(id.to_string()));
+        }
+        let dir = self.job_dir(id);
+        if !dir.join("job.json").exists() {
+            return Err(StoreError::UnknownJob(id.to_string()));
+        }
+        JobStore::open(dir)
+    }
+
+    /// Every job in the directory, oldest id first.
+    pub fn job_ids(&self) -> Result<Vec<String>, StoreError> {
+        let jobs = self.root.join("jobs");
+        let mut ids: Vec<String> = fs::read_dir(&jobs)
+            .map_err(io(&jobs))?
+            .filter_map(|e| e.ok())
+            .filter(|e| e.path().join("job.json").exists())
+            .filter_map(|e| e.file_name().to_str().map(String::from))
+            .collect();
+        ids.sort();
+        Ok(ids)
+    }
+}
+
+impl JobStore {
+    fn open(dir: PathBuf) -> Result<JobStore, StoreError> {
+        let record_path = dir.join("job.json");
+        let text = fs::read(&record_path).map_err(io(&record_path))?;
+        let record: JobRecord = serde_json::from_slice(&text)
+            .map_err(|e| StoreError::Record { path: record_path.clone(), reason: e.to_string() })?;
+        let job = record
+            .spec
+            .validate()
+            .map_err(|e| StoreError::Record { path: record_path.clone(), reason: e.to_string() })?;
+        let units = job.units();
+        let tiles = job.tile_count() as usize;
+        let store = JobStore {
+            shard_bins: record.shard_bins.clamp(1, job.settings.bins().count()),
+            done: Mutex::new(vec![false; units.len()]),
+            tile_locks: (0..tiles).map(|_| Mutex::new(())).collect(),
+            units,
+            job,
+            dir,
+        };
+        store.rebuild_progress()?;
+        Ok(store)
+    }
+
+    /// Marks done every unit present in all shards of its tile.
+    fn rebuild_progress(&self) -> Result<(), StoreError> {
+        let tiles = self.job.tile_count() as usize;
+        let shards = self.shard_count();
+        let mut count = vec![0u32; self.units.len()];
+        for shard in 0..shards {
+            for tile in 0..tiles {
+                let path = self.accumulator_path(shard, tile);
+                let Ok(file) = fs::File::open(&path) else { continue };
+                let header = Accumulator::read_header(std::io::BufReader::new(file))
+                    .map_err(|source| StoreError::Accumulator { path: path.clone(), source })?;
+                for u in header.units {
+                    if let Some(c) = count.get_mut(u as usize) {
+                        *c += 1;
+                    }
+                }
+            }
+        }
+        let mut done = self.done.lock().expect("lock");
+        for (d, c) in done.iter_mut().zip(count) {
+            *d = c as usize == shards;
+        }
+        Ok(())
+    }
+
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    pub fn units(&self) -> &[Unit] {
+        &self.units
+    }
+
+    pub fn shard_bins(&self) -> u32 {
+        self.shard_bins
+    }
+
+    pub fn shard_count(&self) -> usize {
+        self.job.settings.bins().count().div_ceil(self.shard_bins) as usize
+    }
+
+    /// Bins `first .. first + count` of shard `shard`.
+    pub fn shard_range(&self, shard: usize) -> (u32, u32) {
+        let first = shard as u32 * self.shard_bins;
+        (first, self.shard_bins.min(self.job.settings.bins().count() - first))
+    }
+
+    fn accumulator_path(&self, shard: usize, tile: usize) -> PathBuf {
+        self.dir.join("acc").join(format!("s{shard:05}")).join(format!("t{tile:06}.acc"))
+    }
+
+    /// (units done, units in the plan).
+    pub fn progress(&self) -> (usize, usize) {
+        let done = self.done.lock().expect("lock");
+        (done.iter().filter(|d| **d).count(), done.len())
+    }
+
+    pub fn is_done(&self, unit: u32) -> bool {
+        self.done.lock().expect("lock").get(unit as usize).copied().unwrap_or(false)
+    }
+
+    pub fn is_complete(&self) -> bool {
+        self.done.lock().expect("lock").iter().all(|d| *d)
+    }
+
+    /// Units not yet merged, in plan order.
+    pub fn missing_units(&self) -> Vec<Unit> {
+        let done = self.done.lock().expect("lock");
+        self.units.iter().filter(|u| !done[u.index as usize]).copied().collect()
+    }
+
+    pub fn is_cancelled(&self) -> bool {
+        self.dir.join("cancelled").exists()
+    }
+
+    pub fn cancel(&self) -> Result<(), StoreError> {
+        atomic_write(&self.dir.join("cancelled"), b"cancelled\n")
+    }
+
+    /// What a chunk for `unit` must say about itself.
+    pub fn chunk_info(&self, unit: &Unit) -> ChunkInfo {
+        ChunkInfo {
+            job_id: self.job.id.clone(),
+            unit: *unit,
+            frame_width: self.job.settings.width(),
+            frame_height: self.job.settings.height(),
+            bins: self.job.settings.bins().count(),
+        }
+    }
+
+    /// Validates a chunk for unit `unit_index` and merges it into every
+    /// shard that does not hold it yet. Bad chunks change nothing.
+    pub fn ingest(&self, unit_index: u32, bytes: &[u8]) -> Result<Ingest, StoreError> {
+        let unit = *self.units.get(unit_index as usize).ok_or_else(|| StoreError::UnknownUnit {
+            job: self.job.id.clone(),
+            unit: unit_index,
+            units: self.units.len(),
+        })?;
+        if self.is_cancelled() {
+            return Err(StoreError::Cancelled(self.job.id.clone()));
+        }
+        if self.is_done(unit_index) {
+            return Ok(Ingest::Duplicate);
+        }
+        let decoded = decode_chunk(bytes, &self.chunk_info(&unit))?.histogram;
+        let tiles = self.job.tile_count() as usize;
+        let tile = unit_index as usize % tiles;
+        let _guard = self.tile_locks[tile].lock().expect("lock");
+        let stride = decoded.pixel_stride();
+        let mut merged_any = false;
+        for shard in 0..self.shard_count() {
+            let (first, count) = self.shard_range(shard);
+            let path = self.accumulator_path(shard, tile);
+            let mut acc = match fs::read(&path) {
+                Ok(bytes) => {
+                    let acc = Accumulator::decode(&bytes)
+                        .map_err(|source| StoreError::Accumulator { path: path.clone(), source })?;
+                    if acc.header.job != self.job.id || acc.header.tile != unit.tile || acc.header.first_bin != first {
+                        return Err(StoreError::ForeignAccumulator { path });
+                    }
+                    acc
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => Accumulator::empty(AccumulatorHeader {
+                    job: self.job.id.clone(),
+                    tile: unit.tile,
+                    first_bin: first,
+                    bin_count: count,
+                    units: Vec::new(),
+                    dropped: 0,
+                }),
+                Err(e) => return Err(StoreError::Io { path, source: e }),
+            };
+            let Err(position) = acc.header.units.binary_search(&unit_index) else {
+                continue; // this shard already has the unit (a crash between shards, or a retry)
+            };
+            let acc_stride = count as usize * 3;
+            for (px, sums) in decoded.data().chunks_exact(stride).zip(acc.sums.chunks_exact_mut(acc_stride)) {
+                for (s, v) in sums.iter_mut().zip(&px[first as usize * 3..(first + count) as usize * 3]) {
+                    *s += v;
+                }
+            }
+            acc.header.units.insert(position, unit_index);
+            if shard == 0 {
+                acc.header.dropped += decoded.dropped;
+            }
+            atomic_write(&path, &acc.encode())?;
+            merged_any = true;
+        }
+        self.done.lock().expect("lock")[unit_index as usize] = true;
+        Ok(if merged_any { Ingest::Merged } else { Ingest::Duplicate })
+    }
+
+    /// The accumulator of (shard, tile), if any unit has reached it.
+    pub fn read_accumulator(&self, shard: usize, tile: usize) -> Result<Option<Accumulator>, StoreError> {
+        let path = self.accumulator_path(shard, tile);
+        match fs::read(&path) {
+            Ok(bytes) => {
+                Accumulator::decode(&bytes).map(Some).map_err(|source| StoreError::Accumulator { path, source })
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+            Err(e) => Err(StoreError::Io { path, source: e }),
+        }
+    }
+
+    /// Total dropped contributions of merged units.
+    pub fn dropped(&self) -> Result<u64, StoreError> {
+        let mut total = 0;
+        for tile in 0..self.job.tile_count() as usize {
+            let path = self.accumulator_path(0, tile);
+            if let Ok(file) = fs::File::open(&path) {
+                total += Accumulator::read_header(std::io::BufReader::new(file))
+                    .map_err(|source| StoreError::Accumulator { path, source })?
+                    .dropped;
+            }
+        }
+        Ok(total)
+    }
+}

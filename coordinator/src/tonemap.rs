@@ -1,0 +1,167 @@
+//! Tone mapping: a streaming exposure statistic over the whole volume, a filmic curve, and sRGB encoding.
+
+/// A histogram of log2 luminance over every non-zero voxel, built one bin
+/// of the movie at a time (the volume is never in memory at once). Cells are
+/// 1/8 stop wide over 2^-200 .. 2^200, wide enough for radiances from 1e-30
+/// to 1e30 times any pulse weight.
+#[derive(Debug, Clone)]
+pub struct LuminanceHistogram {
+    counts: Vec<u64>,
+    zeros: u64,
+}
+
+const CELLS_PER_STOP: f64 = 8.0;
+const LOWEST_STOP: f64 = -200.0;
+const STOPS: f64 = 400.0;
+
+impl Default for LuminanceHistogram {
+    fn default() -> Self {
+        LuminanceHistogram { counts: vec![0; (STOPS * CELLS_PER_STOP) as usize], zeros: 0 }
+    }
+}
+
+/// Rec. 709 / sRGB luminance of linear RGB.
+pub fn luminance(rgb: [f32; 3]) -> f64 {
+    0.2126 * rgb[0] as f64 + 0.7152 * rgb[1] as f64 + 0.0722 * rgb[2] as f64
+}
+
+impl LuminanceHistogram {
+    pub fn add(&mut self, y: f64) {
+        if !(y > 0.0) || !y.is_finite() {
+            self.zeros += 1;
+            return;
+        }
+        let cell = ((y.log2() - LOWEST_STOP) * CELLS_PER_STOP).floor();
+        let cell = cell.clamp(0.0, self.counts.len() as f64 - 1.0) as usize;
+        self.counts[cell] += 1;
+    }
+
+    pub fn merge(&mut self, other: &LuminanceHistogram) {
+        for (a, b) in self.counts.iter_mut().zip(&other.counts) {
+            *a += b;
+        }
+        self.zeros += other.zeros;
+    }
+
+    /// The luminance below which fraction `q` of the non-zero voxels lie
+    /// (the upper edge of the cell holding that quantile), or `None` when
+    /// every voxel is black.
+    pub fn quantile(&self, q: f64) -> Option<f64> {
+        let total: u64 = self.counts.iter().sum();
+        if total == 0 {
+            return None;
+        }
+        let target = (q.clamp(0.0, 1.0) * total as f64).ceil().max(1.0) as u64;
+        let mut seen = 0;
+        for (i, c) in self.counts.iter().enumerate() {
+            seen += c;
+            if seen >= target {
+                return Some(2f64.powf(LOWEST_STOP + (i as f64 + 1.0) / CELLS_PER_STOP));
+            }
+        }
+        None
+    }
+}
+
+/// Geometric mean of the non-zero luminances (cell centres), if any.
+impl LuminanceHistogram {
+    pub fn geometric_mean(&self) -> Option<f64> {
+        let total: u64 = self.counts.iter().sum();
+        if total == 0 {
+            return None;
+        }
+        let log_sum: f64 = self
+            .counts
+            .iter()
+            .enumerate()
+            .map(|(i, &c)| c as f64 * (LOWEST_STOP + (i as f64 + 0.5) / CELLS_PER_STOP))
+            .sum();
+        Some(2f64.powf(log_sum / total as f64))
+    }
+}
+
+/// Exposure of the steady image: its log-average luminance lands on middle
+/// grey (Reinhard's key of 0.18). A quantile would be set by the emitter,
+/// which fills a few pixels of the steady image but holds most of its energy.
+pub fn steady_exposure(histogram: &LuminanceHistogram) -> f64 {
+    match histogram.geometric_mean() {
+        Some(key) if key > 0.0 && key.is_finite() => 0.18 / key,
+        _ => 1.0,
+    }
+}
+
+/// The quantile of non-zero voxel luminance that is mapped to `EXPOSURE_TARGET`.
+pub const EXPOSURE_QUANTILE: f64 = 0.995;
+/// Pre-curve value the exposure quantile lands on (the curve maps 1.0 to ~0.8).
+pub const EXPOSURE_TARGET: f64 = 1.0;
+
+/// Exposure (a multiplier on linear radiance) from the volume's histogram:
+/// 1 for an all-black volume, so nothing divides by zero.
+pub fn exposure(histogram: &LuminanceHistogram) -> f64 {
+    match histogram.quantile(EXPOSURE_QUANTILE) {
+        Some(key) if key > 0.0 && key.is_finite() => EXPOSURE_TARGET / key,
+        _ => 1.0,
+    }
+}
+
+/// Narkowicz's fit of the ACES filmic curve: a soft shoulder instead of
+/// clipping, so the bright emitter and faint wavefronts share one exposure.
+fn filmic(x: f64) -> f64 {
+    let x = x.max(0.0);
+    ((x * (2.51 * x + 0.03)) / (x * (2.43 * x + 0.59) + 0.14)).clamp(0.0, 1.0)
+}
+
+/// The sRGB transfer function (IEC 61966-2-1).
+fn srgb_encode(v: f64) -> f64 {
+    if v <= 0.003_130_8 { 12.92 * v } else { 1.055 * v.powf(1.0 / 2.4) - 0.055 }
+}
+
+/// Linear radiance to an 8-bit sRGB pixel.
+pub fn tone_map(rgb: [f32; 3], exposure: f64) -> [u8; 3] {
+    rgb.map(|c| {
+        let v = srgb_encode(filmic(c as f64 * exposure));
+        (v * 255.0 + 0.5).clamp(0.0, 255.0) as u8
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn black_volume_has_unit_exposure() {
+        let mut h = LuminanceHistogram::default();
+        for _ in 0..100 {
+            h.add(0.0);
+        }
+        assert_eq!(exposure(&h), 1.0);
+        assert_eq!(tone_map([0.0; 3], exposure(&h)), [0, 0, 0]);
+    }
+
+    /// Extreme radiances still give a visible image: exposure scales them
+    /// so the bright quantile lands mid-curve.
+    #[test]
+    fn extreme_radiance_is_visible() {
+        for scale in [1e-30, 1.0, 1e30] {
+            let mut h = LuminanceHistogram::default();
+            for i in 1..=1000 {
+                h.add(scale * i as f64);
+            }
+            let e = exposure(&h);
+            assert!(e.is_finite() && e > 0.0);
+            let px = tone_map([(scale * 500.0) as f32; 3], e);
+            assert!(px[0] > 30 && px[0] < 250, "scale {scale}: {px:?}");
+        }
+    }
+
+    #[test]
+    fn curve_is_monotone_and_bounded() {
+        let mut last = 0;
+        for i in 0..1000 {
+            let v = tone_map([i as f32 * 0.01; 3], 1.0)[0];
+            assert!(v >= last);
+            last = v;
+        }
+        assert_eq!(tone_map([f32::MAX; 3], 1.0), [255; 3]);
+    }
+}
