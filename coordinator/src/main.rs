@@ -12,7 +12,7 @@ use std::path::PathBuf;
 
 #[derive(Debug, Parser)]
 #[command(name = "lux", version, about = "Lux Aurumque: a transient path tracer. With no subcommand, `lux` renders.")]
-#[command(args_conflicts_with_subcommands = true)]
+#[command(args_conflicts_with_subcommands = true, args_override_self = true)]
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,

@@ -1,0 +1,166 @@
+//! `lux render` in one process: outputs, bad input, and resume after SIGKILL.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn lux() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_lux"));
+    c.env_remove("LUX_OUT").env("LUX_LOG", "warn");
+    c
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("lux-cli-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    dir
+}
+
+/// A small job: 48×36 pixels in 16-pixel tiles (9 tiles), 8 spp in batches
+/// of 2 (4 batches): 36 units, 60 bins.
+const SMALL: &[&str] = &[
+    "--width",
+    "48",
+    "--height",
+    "36",
+    "--tile",
+    "16",
+    "--spp",
+    "8",
+    "--batch-spp",
+    "2",
+    "--bins",
+    "60",
+    "--dt-ps",
+    "100",
+    "--no-video",
+    "--quiet",
+];
+
+/// Every bin's linear EXR as f32 values, in bin order.
+fn read_volume(out: &Path) -> Vec<Vec<f32>> {
+    let mut files: Vec<PathBuf> =
+        std::fs::read_dir(out.join("exr")).expect("exr dir").map(|e| e.expect("entry").path()).collect();
+    files.sort();
+    files
+        .iter()
+        .map(|p| {
+            let image = exr::prelude::read_all_flat_layers_from_file(p).expect("readable EXR");
+            let layer = &image.layer_data[0];
+            layer.channel_data.list.iter().flat_map(|c| c.sample_data.values_as_f32().collect::<Vec<_>>()).collect()
+        })
+        .collect()
+}
+
+#[test]
+fn render_writes_every_output() {
+    let dir = temp_dir("outputs");
+    let out = dir.join("out");
+    let status = lux().args(SMALL).arg("--out").arg(&out).status().expect("run lux");
+    assert!(status.success());
+    for path in [
+        "steady.exr",
+        "steady.png",
+        "render.json",
+        "frames/frame_0000.png",
+        "frames/frame_0059.png",
+        "exr/bin_0000.exr",
+        "exr/bin_0059.exr",
+    ] {
+        assert!(out.join(path).is_file(), "{path} missing");
+    }
+    assert!(!out.join("frames/frame_0060.png").exists());
+    let record: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("render.json")).expect("render.json")).expect("json");
+    assert_eq!(record["counts"]["units"], 36);
+    assert_eq!(record["energy_curve"].as_array().map(Vec::len), Some(60));
+    let volume = read_volume(&out);
+    assert_eq!(volume.len(), 60);
+    assert!(volume.iter().flatten().any(|&v| v > 0.0), "the movie is not black");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bad_scene_file_is_named_and_writes_nothing() {
+    let dir = temp_dir("bad-scene");
+    let scene = dir.join("scene.json");
+    std::fs::write(&scene, r#"{"camera": {"look_from": [0,0,1], "look_at": [0,0,0], "up": [0,1,0], "vfov_deg": 40},
+        "objects": [{"shape": {"type": "sphere", "center": [0,0,0], "radius": -0.1}, "material": {"type": "lambertian", "albedo": [1,1,1]}}]}"#)
+        .expect("write scene");
+    let out = dir.join("out");
+    let output = lux().args(SMALL).arg("--scene").arg(&scene).arg("--out").arg(&out).output().expect("run lux");
+    assert!(!output.status.success());
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(stderr.contains("objects[0].shape.radius: must be > 0, got -0.1"), "{stderr}");
+    assert!(!out.exists(), "nothing may be written for a rejected job");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bad_settings_are_named() {
+    let dir = temp_dir("bad-settings");
+    for (flag, value, field) in
+        [("--width", "0", "settings.width"), ("--dt-ps", "NaN", "settings.dt_ps"), ("--batch-spp", "9", "batch_spp")]
+    {
+        let output = lux().args(SMALL).args([flag, value]).arg("--out").arg(dir.join("out")).output().expect("run lux");
+        assert!(!output.status.success());
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert!(stderr.contains(field), "{flag} {value}: {stderr}");
+    }
+    assert!(!dir.join("out").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// DESIGN.md invariant 3 for the local driver: SIGKILL mid-render, run the
+/// same command again, and the movie equals an uninterrupted render's
+/// exactly (units are merged in plan order either way, so even the float
+/// summation order is the same).
+#[test]
+fn killed_render_resumes_to_the_same_movie() {
+    let dir = temp_dir("resume");
+    let reference = dir.join("reference");
+    assert!(lux().args(SMALL).arg("--out").arg(&reference).status().expect("run lux").success());
+
+    let out = dir.join("resumed");
+    let store = out.join(".lux-store");
+    let mut child = lux().args(SMALL).arg("--out").arg(&out).stderr(Stdio::null()).spawn().expect("spawn lux");
+    // Kill once some, but not all, accumulators exist.
+    let started = Instant::now();
+    loop {
+        let merged = count_files(&store, "acc");
+        if merged >= 3 {
+            break;
+        }
+        assert!(started.elapsed() < Duration::from_secs(60), "the render made no progress");
+        if let Some(status) = child.try_wait().expect("wait") {
+            panic!("the render finished ({status}) before it could be killed; make the job bigger");
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child.kill().expect("SIGKILL");
+    child.wait().expect("reap");
+    assert!(!out.join("render.json").exists(), "killed before finishing");
+
+    let output = lux().args(SMALL).arg("--out").arg(&out).output().expect("rerun lux");
+    assert!(output.status.success());
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(stderr.contains("resumed:"), "the second run did not resume: {stderr}");
+    assert_eq!(read_volume(&out), read_volume(&reference));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn count_files(dir: &Path, ext: &str) -> usize {
+    let Ok(entries) = std::fs::read_dir(dir) else { return 0 };
+    entries
+        .filter_map(|e| e.ok())
+        .map(|e| {
+            let p = e.path();
+            if p.is_dir() {
+                count_files(&p, ext)
+            } else {
+                (p.extension().and_then(|x| x.to_str()) == Some(ext)) as usize
+            }
+        })
+        .sum()
+}
