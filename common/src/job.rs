@@ -1,6 +1,100 @@
-//! Units of work: a tile of the image times a range of samples, and the planner that cuts a frame into them.
+//! Jobs and units of work: what a user asks for, and the planner that cuts a frame into tiles × sample ranges.
 
+use crate::scene::{Scene, SceneError, SceneSpec, gilded_room_spec};
+use crate::settings::{RenderSettings, RenderSettingsSpec, SettingsError};
 use serde::{Deserialize, Serialize};
+
+/// A job as submitted: the scene (the gilded room when absent), the render
+/// settings, and how to cut the frame into units.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JobSpec {
+    #[serde(default = "gilded_room_spec")]
+    pub scene: SceneSpec,
+    #[serde(default)]
+    pub settings: RenderSettingsSpec,
+    /// Tile edge, pixels.
+    #[serde(default = "default_tile")]
+    pub tile: u32,
+    /// Samples per pixel per unit; absent means the whole spp in one batch.
+    #[serde(default)]
+    pub batch_spp: Option<u64>,
+}
+
+fn default_tile() -> u32 {
+    64
+}
+
+impl Default for JobSpec {
+    fn default() -> Self {
+        JobSpec {
+            scene: gilded_room_spec(),
+            settings: RenderSettingsSpec::default(),
+            tile: default_tile(),
+            batch_spp: None,
+        }
+    }
+}
+
+/// Why a job spec was rejected; the message names the field.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum JobError {
+    #[error("scene: {0}")]
+    Scene(#[from] SceneError),
+    #[error("settings.{0}")]
+    Settings(#[from] SettingsError),
+    #[error("tile: must be in 1..=4096 pixels, got {0}")]
+    Tile(u32),
+    #[error("batch_spp: must be in 1..=spp ({spp}), got {got}")]
+    Batch { got: u64, spp: u64 },
+    #[error("the job has {0} units; at most {MAX_UNITS} are allowed (use a larger tile or batch)")]
+    TooManyUnits(u64),
+}
+
+/// Most units one job may have (the plan is held in memory).
+pub const MAX_UNITS: u64 = 4_000_000;
+
+/// A job spec validated into the types the renderer uses.
+#[derive(Debug, Clone)]
+pub struct ValidJob {
+    pub scene: Scene,
+    pub settings: RenderSettings,
+    pub plan: PlanShape,
+}
+
+impl JobSpec {
+    pub fn validate(&self) -> Result<ValidJob, JobError> {
+        let scene = self.scene.validate()?;
+        let settings = self.settings.validate()?;
+        if self.tile == 0 || self.tile > 4096 {
+            return Err(JobError::Tile(self.tile));
+        }
+        let spp = settings.spp();
+        let batch_spp = self.batch_spp.unwrap_or(spp);
+        if batch_spp == 0 || batch_spp > spp {
+            return Err(JobError::Batch { got: batch_spp, spp });
+        }
+        let tiles = (settings.width() as u64).div_ceil(self.tile as u64)
+            * (settings.height() as u64).div_ceil(self.tile as u64);
+        let units = tiles * spp.div_ceil(batch_spp);
+        if units > MAX_UNITS {
+            return Err(JobError::TooManyUnits(units));
+        }
+        Ok(ValidJob { scene, settings, plan: PlanShape { tile_size: self.tile, batch_spp } })
+    }
+}
+
+impl ValidJob {
+    pub fn units(&self) -> Vec<Unit> {
+        plan_units(self.settings.width(), self.settings.height(), self.settings.spp(), self.plan)
+    }
+
+    /// Number of tiles (units per batch).
+    pub fn tile_count(&self) -> u32 {
+        let t = self.plan.tile_size;
+        self.settings.width().div_ceil(t) * self.settings.height().div_ceil(t)
+    }
+}
 
 /// A rectangle of pixels in full-frame coordinates (x right, y down).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -81,6 +175,18 @@ pub fn plan_units(width: u32, height: u32, spp: u64, shape: PlanShape) -> Vec<Un
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn bad_plan_is_named() {
+        let e = JobSpec { tile: 0, ..Default::default() }.validate().expect_err("tile");
+        assert!(e.to_string().starts_with("tile:"), "{e}");
+        let e = JobSpec { batch_spp: Some(0), ..Default::default() }.validate().expect_err("batch");
+        assert!(e.to_string().starts_with("batch_spp:"), "{e}");
+        let mut s = JobSpec::default();
+        s.settings.width = 0;
+        let e = s.validate().expect_err("width");
+        assert!(e.to_string().starts_with("settings.width:"), "{e}");
+    }
 
     #[test]
     fn plan_covers_frame_and_samples_once() {

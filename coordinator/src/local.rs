@@ -1,8 +1,8 @@
 //! The local render: coordinator and worker in one process, through the same store and chunk path as a cluster.
 
-use crate::finalize::{ExrPrecision, FinalReport, finalize};
+use crate::finalize::{ExrPrecision, FinalReport, finalize, write_render_record};
 use crate::job::JobSpec;
-use crate::store::{Ingest, Store, atomic_write};
+use crate::store::{Ingest, Store};
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 use lux_common::chunk::encode_chunk;
@@ -81,24 +81,16 @@ pub fn render_local(spec: &JobSpec, options: &LocalOptions) -> anyhow::Result<Lo
         out: options.out.clone(),
         report,
     };
-    let record = serde_json::json!({
-        "job_id": summary.job_id,
-        "spec": spec,
-        "shard_bins": job.shard_bins(),
-        "timings": { "render_seconds": render_seconds, "finalize_seconds": finalize_seconds },
-        "counts": {
-            "units": total,
-            "units_resumed": done_before,
-            "camera_paths_traced_this_run": paths,
-            "dropped_contributions": summary.report.dropped_contributions,
-        },
-        "exposure": summary.report.exposure,
-        "steady_exposure": summary.report.steady_exposure,
-        "energy_curve": summary.report.energy_curve,
-        "peak_rss_bytes": summary.peak_rss_bytes,
-        "video": summary.report.video,
-    });
-    atomic_write(&options.out.join("render.json"), serde_json::to_string_pretty(&record)?.as_bytes())?;
+    write_render_record(
+        &options.out,
+        &job,
+        &summary.report,
+        serde_json::json!({
+            "timings": { "render_seconds": render_seconds, "finalize_seconds": finalize_seconds },
+            "local": { "units_resumed": done_before, "camera_paths_traced_this_run": paths },
+            "peak_rss_bytes": summary.peak_rss_bytes,
+        }),
+    )?;
     Ok(summary)
 }
 

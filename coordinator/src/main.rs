@@ -8,6 +8,10 @@ use lux_common::settings::{PulseShape, RenderSettingsSpec};
 use lux_coordinator::finalize::ExrPrecision;
 use lux_coordinator::job::JobSpec;
 use lux_coordinator::local::{LocalOptions, render_local};
+use lux_coordinator::registry::Registry;
+use lux_coordinator::server::{AppState, ServerConfig, run};
+use lux_coordinator::store::Store;
+use lux_worker::client::{Answer, Client, error_text};
 use std::path::PathBuf;
 
 #[derive(Debug, Parser)]
@@ -24,6 +28,91 @@ struct Cli {
 enum Command {
     /// Render a job in this process (the default).
     Render(RenderArgs),
+    /// Run the coordinator service.
+    Serve(ServeArgs),
+    /// Submit a job to a coordinator; prints its id.
+    Submit {
+        #[command(flatten)]
+        job: JobArgs,
+        #[command(flatten)]
+        client: ClientArgs,
+    },
+    /// Print a job's status (JSON).
+    Status {
+        job: String,
+        #[command(flatten)]
+        client: ClientArgs,
+    },
+    /// Wait until a job is done (exit status 1 if it failed or was cancelled).
+    Wait {
+        job: String,
+        #[command(flatten)]
+        client: ClientArgs,
+        /// Give up after this many seconds.
+        #[arg(long = "timeout-s", env = "LUX_WAIT_TIMEOUT_S")]
+        timeout_s: Option<f64>,
+    },
+    /// Download a done job's outputs.
+    Fetch {
+        job: String,
+        #[command(flatten)]
+        client: ClientArgs,
+        /// Output directory.
+        #[arg(long, env = "LUX_OUT", default_value = "out")]
+        out: PathBuf,
+    },
+    /// Cancel a job.
+    Cancel {
+        job: String,
+        #[command(flatten)]
+        client: ClientArgs,
+    },
+    /// Run a render worker (the same loop as `lux-worker`).
+    Worker(WorkerArgs),
+}
+
+#[derive(Debug, Clone, Args)]
+struct ClientArgs {
+    /// Coordinator base URL.
+    #[arg(long, env = "LUX_COORDINATOR", default_value = "http://127.0.0.1:7878")]
+    coordinator: String,
+    /// Bearer token.
+    #[arg(long, env = "LUX_TOKEN", hide_env_values = true)]
+    token: Option<String>,
+}
+
+#[derive(Debug, Clone, Args)]
+struct ServeArgs {
+    /// Address to listen on.
+    #[arg(long, env = "LUX_LISTEN", default_value = "127.0.0.1:7878")]
+    listen: String,
+    /// Data directory (the store).
+    #[arg(long, env = "LUX_DATA", default_value = "lux-data")]
+    data: PathBuf,
+    /// Bearer token clients and workers must present; required unless listening on loopback.
+    #[arg(long, env = "LUX_TOKEN", hide_env_values = true)]
+    token: Option<String>,
+    /// Seconds a lease lives without a heartbeat.
+    #[arg(long = "lease-ttl-s", env = "LUX_LEASE_TTL_S", default_value_t = 30.0)]
+    lease_ttl_s: f64,
+    /// Largest request body, MiB.
+    #[arg(long = "max-body-mib", env = "LUX_MAX_BODY_MIB", default_value_t = 512)]
+    max_body_mib: usize,
+    /// Memory budget of one full-frame time-bin shard, MiB (fixed per job at creation).
+    #[arg(long = "shard-mib", env = "LUX_SHARD_MIB", default_value_t = 256)]
+    shard_mib: u64,
+}
+
+#[derive(Debug, Clone, Args)]
+struct WorkerArgs {
+    #[command(flatten)]
+    client: ClientArgs,
+    /// Tracing threads (default: all cores).
+    #[arg(long, env = "LUX_THREADS")]
+    threads: Option<usize>,
+    /// Name reported to the coordinator.
+    #[arg(long, env = "LUX_WORKER_NAME")]
+    name: Option<String>,
 }
 
 /// What to render. Every flag can also be set by the environment variable named in brackets.
@@ -156,7 +245,142 @@ fn main() -> anyhow::Result<()> {
     match cli.command {
         Some(Command::Render(args)) => render(&args),
         None => render(&cli.render),
+        Some(Command::Serve(args)) => serve(&args),
+        Some(Command::Submit { job, client }) => {
+            let spec = job.to_spec()?;
+            let answer = connect(&client).post_json("/v1/jobs", &spec).context("submitting the job")?;
+            let status: serde_json::Value = expect_ok(&answer)?;
+            println!("{}", status["id"].as_str().unwrap_or_default());
+            Ok(())
+        }
+        Some(Command::Status { job, client }) => {
+            let status: serde_json::Value = expect_ok(&connect(&client).get(&format!("/v1/jobs/{job}"))?)?;
+            println!("{}", serde_json::to_string_pretty(&status)?);
+            Ok(())
+        }
+        Some(Command::Wait { job, client, timeout_s }) => wait(&job, &client, timeout_s),
+        Some(Command::Fetch { job, client, out }) => fetch(&job, &client, &out),
+        Some(Command::Cancel { job, client }) => {
+            let status: serde_json::Value =
+                expect_ok(&connect(&client).post_json(&format!("/v1/jobs/{job}/cancel"), &serde_json::json!({}))?)?;
+            println!("{}", status["phase"].as_str().unwrap_or_default());
+            Ok(())
+        }
+        Some(Command::Worker(args)) => worker(&args),
     }
+}
+
+fn connect(args: &ClientArgs) -> Client {
+    Client::new(&args.coordinator, args.token.clone())
+}
+
+/// The JSON of a 2xx answer, or an error carrying the coordinator's message.
+fn expect_ok<T: serde::de::DeserializeOwned>(answer: &Answer) -> anyhow::Result<T> {
+    if (200..300).contains(&answer.status) {
+        Ok(serde_json::from_slice(&answer.body).context("the coordinator's answer")?)
+    } else {
+        anyhow::bail!("coordinator answered {}: {}", answer.status, error_text(answer))
+    }
+}
+
+fn serve(args: &ServeArgs) -> anyhow::Result<()> {
+    let addr: std::net::SocketAddr =
+        args.listen.parse().with_context(|| format!("--listen {:?} is not host:port", args.listen))?;
+    if !addr.ip().is_loopback() && args.token.as_deref().is_none_or(str::is_empty) {
+        anyhow::bail!("refusing to listen on {addr} without a token: set --token or LUX_TOKEN (required off loopback)");
+    }
+    if !(args.lease_ttl_s.is_finite() && args.lease_ttl_s > 0.0) {
+        anyhow::bail!("--lease-ttl-s must be a positive number of seconds, got {}", args.lease_ttl_s);
+    }
+    let store = Store::with_shard_budget(&args.data, args.shard_mib.max(1) << 20)
+        .with_context(|| format!("opening the data directory {}", args.data.display()))?;
+    let registry = Registry::open(store).context("loading jobs from the data directory")?;
+    let config = ServerConfig {
+        token: args.token.clone().filter(|t| !t.is_empty()),
+        lease_ttl: std::time::Duration::from_secs_f64(args.lease_ttl_s),
+        max_body_bytes: args.max_body_mib << 20,
+        ..ServerConfig::default()
+    };
+    let state = AppState::new(registry, &config);
+    let runtime = tokio::runtime::Runtime::new().context("starting the async runtime")?;
+    runtime.block_on(async move {
+        let listener = tokio::net::TcpListener::bind(addr).await.with_context(|| format!("binding {addr}"))?;
+        tracing::info!(%addr, data = %args.data.display(), "coordinator listening");
+        eprintln!("lux coordinator listening on http://{}", listener.local_addr()?);
+        run(listener, state, config, shutdown_signal()).await.context("serving")
+    })
+}
+
+async fn shutdown_signal() {
+    use tokio::signal::unix::{SignalKind, signal};
+    let (Ok(mut term), Ok(mut int)) = (signal(SignalKind::terminate()), signal(SignalKind::interrupt())) else {
+        return std::future::pending().await;
+    };
+    tokio::select! {
+        _ = term.recv() => {},
+        _ = int.recv() => {},
+    }
+    tracing::info!("shutting down: finishing in-flight requests");
+}
+
+fn wait(job: &str, client: &ClientArgs, timeout_s: Option<f64>) -> anyhow::Result<()> {
+    let c = connect(client);
+    let started = std::time::Instant::now();
+    let mut last = String::new();
+    loop {
+        let status: serde_json::Value = expect_ok(&c.get(&format!("/v1/jobs/{job}"))?)?;
+        let phase = status["phase"].as_str().unwrap_or_default().to_string();
+        let line = format!("{phase}: {}/{} units", status["units_done"], status["units_total"]);
+        if line != last {
+            eprintln!("{line}");
+            last = line;
+        }
+        match phase.as_str() {
+            "done" => return Ok(()),
+            "failed" | "cancelled" => anyhow::bail!("job {job} {phase}: {}", status["error"]),
+            _ => {}
+        }
+        if timeout_s.is_some_and(|t| started.elapsed().as_secs_f64() > t) {
+            anyhow::bail!("job {job} not done after {:.0} s", started.elapsed().as_secs_f64());
+        }
+        std::thread::sleep(std::time::Duration::from_millis(200));
+    }
+}
+
+fn fetch(job: &str, client: &ClientArgs, out: &std::path::Path) -> anyhow::Result<()> {
+    let c = connect(client);
+    let list: serde_json::Value = expect_ok(&c.get(&format!("/v1/jobs/{job}/outputs"))?)?;
+    let files: Vec<String> = serde_json::from_value(list["files"].clone()).context("output list")?;
+    for f in &files {
+        let answer = c.get(&format!("/v1/jobs/{job}/outputs/{f}"))?;
+        if answer.status != 200 {
+            anyhow::bail!("downloading {f}: {} {}", answer.status, error_text(&answer));
+        }
+        lux_coordinator::store::atomic_write(&out.join(f), &answer.body)?;
+    }
+    eprintln!("fetched {} files into {}", files.len(), out.display());
+    Ok(())
+}
+
+fn worker(args: &WorkerArgs) -> anyhow::Result<()> {
+    if let Some(n) = args.threads {
+        rayon::ThreadPoolBuilder::new().num_threads(n).build_global().context("starting the thread pool")?;
+    }
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    lux_worker::install_signal_handlers(&stop)?;
+    let config = lux_worker::WorkerConfig {
+        coordinator: args.client.coordinator.clone(),
+        token: args.client.token.clone(),
+        name: args.name.clone().unwrap_or_else(lux_worker::default_name),
+        max_backoff: std::time::Duration::from_secs(2),
+        max_units: None,
+    };
+    let stats = lux_worker::run(&config, &stop)?;
+    eprintln!(
+        "worker stopped: {} units uploaded ({} duplicates, {} rejected)",
+        stats.units_uploaded, stats.duplicates, stats.rejected
+    );
+    Ok(())
 }
 
 fn render(args: &RenderArgs) -> anyhow::Result<()> {

@@ -92,6 +92,9 @@ struct JobRecord {
     spec: JobSpec,
     /// Bins per shard, fixed at creation (the accumulator files depend on it).
     shard_bins: u32,
+    /// Creation time, milliseconds since the Unix epoch (orders the queue).
+    #[serde(default)]
+    created_unix_ms: u64,
 }
 
 /// The result of handing a chunk to a job.
@@ -107,6 +110,7 @@ pub enum Ingest {
 #[derive(Debug)]
 pub struct JobStore {
     pub job: Job,
+    pub created_unix_ms: u64,
     dir: PathBuf,
     shard_bins: u32,
     units: Vec<Unit>,
@@ -144,13 +148,15 @@ impl Store {
 
     /// Creates the job, or opens it if the same spec was submitted before.
     pub fn create_job(&self, spec: &JobSpec) -> Result<JobStore, StoreError> {
-        let job = spec.validate()?;
+        let job = Job::new(spec)?;
         let dir = self.job_dir(&job.id);
         let record_path = dir.join("job.json");
         if !record_path.exists() {
             let per_bin = job.settings.width() as u64 * job.settings.height() as u64 * 3 * 8;
             let shard_bins = (self.shard_budget_bytes / per_bin).clamp(1, job.settings.bins().count() as u64) as u32;
-            let record = JobRecord { spec: spec.clone(), shard_bins };
+            let created_unix_ms =
+                std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_millis() as u64);
+            let record = JobRecord { spec: spec.clone(), shard_bins, created_unix_ms };
             atomic_write(&record_path, &serde_json::to_vec_pretty(&record).expect("a record serialises"))?;
         }
         JobStore::open(dir)
@@ -189,13 +195,12 @@ impl JobStore {
         let text = fs::read(&record_path).map_err(io(&record_path))?;
         let record: JobRecord = serde_json::from_slice(&text)
             .map_err(|e| StoreError::Record { path: record_path.clone(), reason: e.to_string() })?;
-        let job = record
-            .spec
-            .validate()
+        let job = Job::new(&record.spec)
             .map_err(|e| StoreError::Record { path: record_path.clone(), reason: e.to_string() })?;
         let units = job.units();
         let tiles = job.tile_count() as usize;
         let store = JobStore {
+            created_unix_ms: record.created_unix_ms,
             shard_bins: record.shard_bins.clamp(1, job.settings.bins().count()),
             done: Mutex::new(vec![false; units.len()]),
             tile_locks: (0..tiles).map(|_| Mutex::new(())).collect(),
@@ -234,6 +239,19 @@ impl JobStore {
 
     pub fn dir(&self) -> &Path {
         &self.dir
+    }
+
+    /// Where finalisation writes this job's outputs.
+    pub fn out_dir(&self) -> PathBuf {
+        self.dir.join("out")
+    }
+
+    /// Samples per pixel complete everywhere: whole batches merged for every tile.
+    pub fn complete_spp(&self) -> u64 {
+        let done = self.done.lock().expect("lock");
+        let tiles = self.job.tile_count() as usize;
+        let complete_batches = done.chunks(tiles).take_while(|batch| batch.iter().all(|d| *d)).count() as u64;
+        (complete_batches * self.job.plan.batch_spp).min(self.job.settings.spp())
     }
 
     pub fn units(&self) -> &[Unit] {

@@ -1,0 +1,429 @@
+//! The coordinator service: the `/v1` HTTP API over the registry, the leases and the store.
+//!
+//! [`run`] serves a bound listener until `shutdown` resolves; `lux serve` and
+//! the tests share it. Handlers validate at the edge and answer every error
+//! through [`ApiError`].
+
+use crate::api_error::ApiError;
+use crate::job::JobSpec;
+use crate::leases::LeaseTable;
+use crate::registry::{JobEntry, JobStatus, Phase, Registry};
+use crate::store::Ingest;
+use axum::body::Bytes;
+use axum::extract::rejection::JsonRejection;
+use axum::extract::{DefaultBodyLimit, Path, Request, State};
+use axum::http::{HeaderMap, StatusCode, header};
+use axum::middleware::{self, Next};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post, put};
+use axum::{Json, Router};
+use lux_common::wire::{LeaseGrant, LeaseRequest, UploadReply, UploadStatus};
+use std::future::Future;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use tokio::net::TcpListener;
+
+/// The OpenAPI document of this API (kept in the repository, served as is).
+pub const OPENAPI: &str = include_str!("../openapi.json");
+
+#[derive(Debug, Clone)]
+pub struct ServerConfig {
+    /// Bearer token; required for every route but `/healthz` when set.
+    pub token: Option<String>,
+    pub lease_ttl: Duration,
+    /// Largest request body accepted, bytes.
+    pub max_body_bytes: usize,
+    /// Longest a request may take.
+    pub request_timeout: Duration,
+}
+
+impl Default for ServerConfig {
+    fn default() -> Self {
+        ServerConfig {
+            token: None,
+            lease_ttl: Duration::from_secs(30),
+            max_body_bytes: 512 << 20,
+            request_timeout: Duration::from_secs(300),
+        }
+    }
+}
+
+#[derive(Debug, Default)]
+struct Counters {
+    chunks_merged: AtomicU64,
+    chunks_duplicate: AtomicU64,
+    chunks_rejected: AtomicU64,
+    chunk_bytes: AtomicU64,
+    leases_granted: AtomicU64,
+}
+
+/// Everything a handler needs.
+#[derive(Debug, Clone)]
+pub struct AppState {
+    registry: Arc<Registry>,
+    leases: Arc<Mutex<LeaseTable>>,
+    token: Option<Arc<str>>,
+    counters: Arc<Counters>,
+}
+
+impl AppState {
+    pub fn new(registry: Registry, config: &ServerConfig) -> AppState {
+        let started = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_millis());
+        AppState {
+            registry: Arc::new(registry),
+            leases: Arc::new(Mutex::new(LeaseTable::new(config.lease_ttl, format!("{started:x}")))),
+            token: config.token.as_deref().map(Arc::from),
+            counters: Arc::new(Counters::default()),
+        }
+    }
+}
+
+/// Builds the router.
+pub fn router(state: AppState, config: &ServerConfig) -> Router {
+    let api = Router::new()
+        .route("/v1/openapi.json", get(openapi))
+        .route("/v1/jobs", post(create_job).get(list_jobs))
+        .route("/v1/jobs/{id}", get(job_status))
+        .route("/v1/jobs/{id}/spec", get(job_spec))
+        .route("/v1/jobs/{id}/cancel", post(cancel_job))
+        .route("/v1/jobs/{id}/outputs", get(list_outputs))
+        .route("/v1/jobs/{id}/outputs/{*path}", get(get_output))
+        .route("/v1/jobs/{id}/units/{unit}", put(upload_chunk))
+        .route("/v1/leases", post(acquire_lease))
+        .route("/v1/leases/{lease}/heartbeat", post(heartbeat))
+        .route("/metrics", get(metrics))
+        .route_layer(middleware::from_fn_with_state(state.clone(), require_token));
+    Router::new()
+        .route("/healthz", get(|| async { "ok\n" }))
+        .merge(api)
+        .layer(DefaultBodyLimit::max(config.max_body_bytes))
+        .layer(tower_http::timeout::TimeoutLayer::with_status_code(StatusCode::REQUEST_TIMEOUT, config.request_timeout))
+        .with_state(state)
+}
+
+/// Serves until `shutdown` resolves, then finishes in-flight requests.
+/// Jobs found complete but not finalised (a crash during finalisation) are
+/// finalised again.
+pub async fn run(
+    listener: TcpListener,
+    state: AppState,
+    config: ServerConfig,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> std::io::Result<()> {
+    for entry in state.registry.list() {
+        if entry.phase() == Phase::Finalizing {
+            spawn_finalize(entry);
+        }
+    }
+    let app = router(state, &config);
+    axum::serve(listener, app).with_graceful_shutdown(shutdown).await
+}
+
+/// Equal-length byte strings compared without an early exit.
+fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
+}
+
+async fn require_token(State(state): State<AppState>, request: Request, next: Next) -> Response {
+    if let Some(token) = &state.token {
+        let presented = request
+            .headers()
+            .get(header::AUTHORIZATION)
+            .and_then(|v| v.to_str().ok())
+            .and_then(|v| v.strip_prefix("Bearer "))
+            .unwrap_or("");
+        if !constant_time_eq(presented.as_bytes(), token.as_bytes()) {
+            return ApiError::Unauthorized.into_response();
+        }
+    }
+    next.run(request).await
+}
+
+async fn openapi() -> impl IntoResponse {
+    ([(header::CONTENT_TYPE, "application/json")], OPENAPI)
+}
+
+fn json_body<T>(body: Result<Json<T>, JsonRejection>) -> Result<T, ApiError> {
+    body.map(|Json(v)| v).map_err(|e| match e {
+        JsonRejection::JsonDataError(e) => ApiError::Unprocessable(format!("invalid job: {}", e.body_text())),
+        other => ApiError::BadRequest(other.body_text()),
+    })
+}
+
+fn find(state: &AppState, id: &str) -> Result<Arc<JobEntry>, ApiError> {
+    state.registry.get(id).ok_or_else(|| ApiError::NotFound(format!("job {id} not found")))
+}
+
+async fn create_job(
+    State(state): State<AppState>,
+    body: Result<Json<JobSpec>, JsonRejection>,
+) -> Result<Response, ApiError> {
+    let spec = json_body(body)?;
+    let registry = state.registry.clone();
+    let (entry, created) = tokio::task::spawn_blocking(move || registry.create(&spec))
+        .await
+        .map_err(|e| ApiError::Internal(e.to_string()))??;
+    tracing::info!(job = %entry.store.job.id, created, "job submitted");
+    let status = if created { StatusCode::CREATED } else { StatusCode::OK };
+    Ok((status, [(header::LOCATION, format!("/v1/jobs/{}", entry.store.job.id))], Json(entry.status())).into_response())
+}
+
+async fn list_jobs(State(state): State<AppState>) -> Json<Vec<JobStatus>> {
+    Json(state.registry.list().iter().map(|j| j.status()).collect())
+}
+
+async fn job_status(State(state): State<AppState>, Path(id): Path<String>) -> Result<Json<JobStatus>, ApiError> {
+    Ok(Json(find(&state, &id)?.status()))
+}
+
+async fn job_spec(State(state): State<AppState>, Path(id): Path<String>) -> Result<Json<JobSpec>, ApiError> {
+    Ok(Json(find(&state, &id)?.store.job.spec.clone()))
+}
+
+async fn cancel_job(State(state): State<AppState>, Path(id): Path<String>) -> Result<Json<JobStatus>, ApiError> {
+    let entry = find(&state, &id)?;
+    entry.cancel()?;
+    state.leases.lock().expect("lock").release_job(&id);
+    Ok(Json(entry.status()))
+}
+
+async fn acquire_lease(
+    State(state): State<AppState>,
+    body: Result<Json<LeaseRequest>, JsonRejection>,
+) -> Result<Response, ApiError> {
+    let request = json_body(body)?;
+    if request.worker.is_empty() || request.worker.len() > 256 {
+        return Err(ApiError::Unprocessable("worker: must be 1 to 256 characters".into()));
+    }
+    let now = Instant::now();
+    let mut leases = state.leases.lock().expect("lock");
+    leases.expire(now);
+    for entry in state.registry.list() {
+        if entry.phase() != Phase::Rendering {
+            continue;
+        }
+        let job = &entry.store.job.id;
+        if let Some(unit) = entry.store.missing_units().into_iter().find(|u| !leases.is_leased(job, u.index)) {
+            let lease = leases.grant(job, unit, &request.worker, now);
+            state.counters.leases_granted.fetch_add(1, Ordering::Relaxed);
+            tracing::debug!(job = %job, unit = unit.index, worker = %request.worker, lease = %lease.id, "lease granted");
+            return Ok(Json(LeaseGrant {
+                lease_id: lease.id,
+                job_id: job.clone(),
+                unit,
+                shard_bins: entry.store.shard_bins(),
+                ttl_seconds: leases.ttl().as_secs_f64(),
+            })
+            .into_response());
+        }
+    }
+    Ok(StatusCode::NO_CONTENT.into_response())
+}
+
+async fn heartbeat(
+    State(state): State<AppState>,
+    Path(lease): Path<String>,
+) -> Result<Json<serde_json::Value>, ApiError> {
+    let mut leases = state.leases.lock().expect("lock");
+    if leases.heartbeat(&lease, Instant::now()) {
+        Ok(Json(serde_json::json!({ "ttl_seconds": leases.ttl().as_secs_f64() })))
+    } else {
+        Err(ApiError::NotFound(format!(
+            "lease {lease} is unknown or expired; upload the result anyway if it is traced"
+        )))
+    }
+}
+
+async fn upload_chunk(
+    State(state): State<AppState>,
+    Path((id, unit)): Path<(String, String)>,
+    body: Bytes,
+) -> Result<Json<UploadReply>, ApiError> {
+    let entry = find(&state, &id)?;
+    let unit: u32 = unit.parse().map_err(|_| ApiError::NotFound(format!("unit {unit:?} is not a unit index")))?;
+    if entry.phase() == Phase::Cancelled {
+        return Err(ApiError::Conflict(format!("job {id} is cancelled")));
+    }
+    state.counters.chunk_bytes.fetch_add(body.len() as u64, Ordering::Relaxed);
+    let worker_entry = entry.clone();
+    let result = tokio::task::spawn_blocking(move || worker_entry.store.ingest(unit, &body))
+        .await
+        .map_err(|e| ApiError::Internal(e.to_string()))?;
+    let outcome = match result {
+        Ok(outcome) => outcome,
+        Err(e) => {
+            if e.is_client_error() {
+                state.counters.chunks_rejected.fetch_add(1, Ordering::Relaxed);
+                tracing::warn!(job = %id, unit, error = %e, "chunk rejected");
+            }
+            return Err(e.into());
+        }
+    };
+    state.leases.lock().expect("lock").release_unit(&id, unit);
+    let status = match outcome {
+        Ingest::Merged => {
+            state.counters.chunks_merged.fetch_add(1, Ordering::Relaxed);
+            entry.note_merge();
+            if entry.begin_finalizing() {
+                spawn_finalize(entry.clone());
+            }
+            UploadStatus::Merged
+        }
+        Ingest::Duplicate => {
+            state.counters.chunks_duplicate.fetch_add(1, Ordering::Relaxed);
+            UploadStatus::Duplicate
+        }
+    };
+    Ok(Json(UploadReply { status }))
+}
+
+fn spawn_finalize(entry: Arc<JobEntry>) {
+    tracing::info!(job = %entry.store.job.id, "all units merged; finalising");
+    tokio::task::spawn_blocking(move || entry.finalize());
+}
+
+fn done_entry(state: &AppState, id: &str) -> Result<Arc<JobEntry>, ApiError> {
+    let entry = find(state, id)?;
+    match entry.phase() {
+        Phase::Done => Ok(entry),
+        phase => Err(ApiError::Conflict(format!("job {id} is {phase:?}, not done; its outputs do not exist yet"))),
+    }
+}
+
+async fn list_outputs(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<serde_json::Value>, ApiError> {
+    let entry = done_entry(&state, &id)?;
+    let root = entry.store.out_dir();
+    let files = tokio::task::spawn_blocking(move || {
+        let mut files = Vec::new();
+        walk(&root, &root, &mut files);
+        files.sort();
+        files
+    })
+    .await
+    .map_err(|e| ApiError::Internal(e.to_string()))?;
+    Ok(Json(serde_json::json!({ "files": files })))
+}
+
+fn walk(root: &std::path::Path, dir: &std::path::Path, out: &mut Vec<String>) {
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    for e in entries.filter_map(|e| e.ok()) {
+        let p = e.path();
+        let name = e.file_name();
+        if name.to_string_lossy().starts_with('.') {
+            continue; // temporary files of atomic writes
+        }
+        if p.is_dir() {
+            walk(root, &p, out);
+        } else if let Ok(rel) = p.strip_prefix(root) {
+            out.push(rel.to_string_lossy().into_owned());
+        }
+    }
+}
+
+/// A download path is a relative path of plain names: no `..`, no absolute
+/// or hidden parts, so it cannot leave the job's output directory.
+fn safe_relative(path: &str) -> Option<std::path::PathBuf> {
+    let mut out = std::path::PathBuf::new();
+    for part in path.split('/') {
+        if part.is_empty()
+            || part == "."
+            || part == ".."
+            || part.starts_with('.')
+            || part.contains('\\')
+            || part.contains('\0')
+        {
+            return None;
+        }
+        out.push(part);
+    }
+    (!out.as_os_str().is_empty()).then_some(out)
+}
+
+async fn get_output(
+    State(state): State<AppState>,
+    Path((id, path)): Path<(String, String)>,
+) -> Result<Response, ApiError> {
+    let entry = done_entry(&state, &id)?;
+    let rel = safe_relative(&path)
+        .ok_or_else(|| ApiError::BadRequest(format!("{path:?} is not a plain relative output path")))?;
+    let file = entry.store.out_dir().join(&rel);
+    let bytes =
+        tokio::fs::read(&file).await.map_err(|_| ApiError::NotFound(format!("job {id} has no output {path}")))?;
+    let content_type = match rel.extension().and_then(|e| e.to_str()) {
+        Some("png") => "image/png",
+        Some("json") => "application/json",
+        Some("mp4") => "video/mp4",
+        _ => "application/octet-stream",
+    };
+    Ok(([(header::CONTENT_TYPE, content_type)], bytes).into_response())
+}
+
+async fn metrics(State(state): State<AppState>, _headers: HeaderMap) -> impl IntoResponse {
+    let jobs = state.registry.list();
+    let mut by_phase = std::collections::BTreeMap::new();
+    let (mut units_done, mut units_total) = (0usize, 0usize);
+    for j in &jobs {
+        *by_phase.entry(format!("{:?}", j.phase()).to_lowercase()).or_insert(0u64) += 1;
+        let (d, t) = j.store.progress();
+        units_done += d;
+        units_total += t;
+    }
+    let (active, expired) = {
+        let l = state.leases.lock().expect("lock");
+        (l.active(), l.expired_total())
+    };
+    let c = &state.counters;
+    let mut text = String::new();
+    text.push_str("# HELP lux_jobs Jobs by phase.\n# TYPE lux_jobs gauge\n");
+    for phase in ["rendering", "finalizing", "done", "failed", "cancelled"] {
+        text.push_str(&format!("lux_jobs{{phase=\"{phase}\"}} {}\n", by_phase.get(phase).copied().unwrap_or(0)));
+    }
+    let lines = [
+        ("lux_units_done", "gauge", "Units merged, over all jobs.", units_done as u64),
+        ("lux_units_total", "gauge", "Units planned, over all jobs.", units_total as u64),
+        ("lux_leases_active", "gauge", "Leases held by workers.", active as u64),
+        (
+            "lux_leases_granted_total",
+            "counter",
+            "Leases granted since start.",
+            c.leases_granted.load(Ordering::Relaxed),
+        ),
+        ("lux_leases_expired_total", "counter", "Leases that expired without a result.", expired),
+        ("lux_chunk_bytes_total", "counter", "Bytes of chunk uploads received.", c.chunk_bytes.load(Ordering::Relaxed)),
+    ];
+    for (name, kind, help, value) in lines {
+        text.push_str(&format!("# HELP {name} {help}\n# TYPE {name} {kind}\n{name} {value}\n"));
+    }
+    text.push_str("# HELP lux_chunks_total Chunk uploads by result.\n# TYPE lux_chunks_total counter\n");
+    for (result, v) in
+        [("merged", &c.chunks_merged), ("duplicate", &c.chunks_duplicate), ("rejected", &c.chunks_rejected)]
+    {
+        text.push_str(&format!("lux_chunks_total{{result=\"{result}\"}} {}\n", v.load(Ordering::Relaxed)));
+    }
+    ([(header::CONTENT_TYPE, "text/plain; version=0.0.4")], text)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn output_paths_cannot_escape() {
+        assert!(safe_relative("frames/frame_0001.png").is_some());
+        for bad in ["../job.json", "frames/../../x", "/etc/passwd", "", ".lux-store/jobs", "a//b", "a\\..\\b", "exr/."]
+        {
+            assert!(safe_relative(bad).is_none(), "{bad:?}");
+        }
+    }
+
+    #[test]
+    fn token_comparison() {
+        assert!(constant_time_eq(b"secret", b"secret"));
+        assert!(!constant_time_eq(b"secret", b"secreT"));
+        assert!(!constant_time_eq(b"secret", b"secret2"));
+    }
+}
