@@ -1,25 +1,12 @@
 //! `lux render` in one process: outputs, bad input, and resume after SIGKILL.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use crate::support::{count_files, lux, read_volume, temp_dir};
+use std::process::Stdio;
 use std::time::{Duration, Instant};
-
-fn lux() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_lux"));
-    c.env_remove("LUX_OUT").env("LUX_LOG", "warn");
-    c
-}
-
-fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("lux-cli-test-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("temp dir");
-    dir
-}
 
 /// A small job: 48×36 pixels in 16-pixel tiles (9 tiles), 8 spp in batches
 /// of 2 (4 batches): 36 units, 60 bins.
-const SMALL: &[&str] = &[
+pub const SMALL: &[&str] = &[
     "--width",
     "48",
     "--height",
@@ -37,21 +24,6 @@ const SMALL: &[&str] = &[
     "--no-video",
     "--quiet",
 ];
-
-/// Every bin's linear EXR as f32 values, in bin order.
-fn read_volume(out: &Path) -> Vec<Vec<f32>> {
-    let mut files: Vec<PathBuf> =
-        std::fs::read_dir(out.join("exr")).expect("exr dir").map(|e| e.expect("entry").path()).collect();
-    files.sort();
-    files
-        .iter()
-        .map(|p| {
-            let image = exr::prelude::read_all_flat_layers_from_file(p).expect("readable EXR");
-            let layer = &image.layer_data[0];
-            layer.channel_data.list.iter().flat_map(|c| c.sample_data.values_as_f32().collect::<Vec<_>>()).collect()
-        })
-        .collect()
-}
 
 #[test]
 fn render_writes_every_output() {
@@ -148,19 +120,4 @@ fn killed_render_resumes_to_the_same_movie() {
     assert!(stderr.contains("resumed:"), "the second run did not resume: {stderr}");
     assert_eq!(read_volume(&out), read_volume(&reference));
     let _ = std::fs::remove_dir_all(&dir);
-}
-
-fn count_files(dir: &Path, ext: &str) -> usize {
-    let Ok(entries) = std::fs::read_dir(dir) else { return 0 };
-    entries
-        .filter_map(|e| e.ok())
-        .map(|e| {
-            let p = e.path();
-            if p.is_dir() {
-                count_files(&p, ext)
-            } else {
-                (p.extension().and_then(|x| x.to_str()) == Some(ext)) as usize
-            }
-        })
-        .sum()
 }

@@ -1,3 +1,6 @@
 //! End-to-end tests of the `lux` binary: real processes, real files, real signals.
 
+mod cluster;
+mod http;
 mod local_render;
+mod support;

@@ -1,0 +1,220 @@
+//! Bad input over HTTP (issue 3, check 3): each request gets a 4xx naming
+//! what was wrong and leaves the store byte-for-byte unchanged. The server
+//! runs in-process (the same `run` as `lux serve`) on a loopback port.
+
+use crate::cluster::snapshot_dir;
+use crate::support::temp_dir;
+use lux_common::chunk::{ChunkInfo, encode_chunk};
+use lux_common::histogram::TileHistogram;
+use lux_common::job::{JobSpec, TileRect, Unit};
+use lux_common::render::render_unit;
+use lux_coordinator::registry::Registry;
+use lux_coordinator::server::{AppState, ServerConfig, run};
+use lux_coordinator::store::Store;
+use lux_worker::client::{Answer, Client, error_text};
+use std::path::PathBuf;
+
+struct TestServer {
+    base: String,
+    data: PathBuf,
+    stop: Option<tokio::sync::oneshot::Sender<()>>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl TestServer {
+    fn start(name: &str, config: ServerConfig) -> TestServer {
+        let data = temp_dir(name).join("data");
+        let registry = Registry::open(Store::open(&data).expect("store")).expect("registry");
+        let state = AppState::new(registry, &config);
+        let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+        let (tx, rx) = std::sync::mpsc::channel();
+        let thread = std::thread::spawn(move || {
+            let runtime =
+                tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().expect("runtime");
+            runtime.block_on(async move {
+                let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.expect("bind");
+                tx.send(listener.local_addr().expect("addr")).expect("send addr");
+                run(listener, state, config, async {
+                    let _ = stopped.await;
+                })
+                .await
+                .expect("serve");
+            });
+        });
+        let addr = rx.recv().expect("server address");
+        TestServer { base: format!("http://{addr}"), data, stop: Some(stop), thread: Some(thread) }
+    }
+
+    fn client(&self, token: Option<&str>) -> Client {
+        Client::new(&self.base, token.map(String::from))
+    }
+
+    /// Submits a small job (9 tiles × 2 batches, 20 bins) and returns its id.
+    fn small_job(&self, token: Option<&str>) -> (String, JobSpec) {
+        let mut spec = JobSpec { tile: 16, batch_spp: Some(2), ..Default::default() };
+        spec.settings.width = 48;
+        spec.settings.height = 36;
+        spec.settings.spp = 4;
+        spec.settings.bins = 20;
+        spec.settings.dt_ps = 200.0;
+        let a = self.client(token).post_json("/v1/jobs", &spec).expect("submit");
+        assert_eq!(a.status, 201, "{}", error_text(&a));
+        let v: serde_json::Value = serde_json::from_slice(&a.body).expect("json");
+        (v["id"].as_str().expect("id").to_string(), spec)
+    }
+}
+
+impl Drop for TestServer {
+    fn drop(&mut self) {
+        if let Some(stop) = self.stop.take() {
+            let _ = stop.send(());
+        }
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+        if let Some(dir) = self.data.parent() {
+            let _ = std::fs::remove_dir_all(dir);
+        }
+    }
+}
+
+/// Sends `request`, asserts the status and that the error message contains
+/// `needle`, and that the store did not change.
+fn rejected(server: &TestServer, status: u16, needle: &str, request: impl FnOnce() -> Answer) {
+    let before = snapshot_dir(&server.data);
+    let answer = request();
+    let message = error_text(&answer);
+    assert_eq!(answer.status, status, "expected {status}, got {}: {message}", answer.status);
+    assert!(message.contains(needle), "message {message:?} does not mention {needle:?}");
+    assert_eq!(snapshot_dir(&server.data), before, "a rejected request changed the store");
+}
+
+/// The chunk of unit `traced` (its tile, samples and index), carrying `bins` bins.
+fn chunk_for(spec: &JobSpec, job: &str, traced: Unit, bins: u32) -> Vec<u8> {
+    let valid = spec.validate().expect("valid");
+    let hist = if bins == valid.settings.bins().count() {
+        render_unit(&valid.scene, &valid.settings, &traced).expect("render")
+    } else {
+        TileHistogram::new(traced.tile, bins)
+    };
+    let info = ChunkInfo { job_id: job.into(), unit: traced, frame_width: 48, frame_height: 36, bins };
+    encode_chunk(&hist, &info, 20).expect("encode")
+}
+
+#[test]
+fn malformed_job_json_is_400() {
+    let s = TestServer::start("http-malformed", ServerConfig::default());
+    rejected(&s, 400, "JSON", || {
+        let agent = ureq::Agent::config_builder().http_status_as_error(false).build().new_agent();
+        let mut resp = agent
+            .post(format!("{}/v1/jobs", s.base))
+            .header("Content-Type", "application/json")
+            .send(&b"{\"settings\": {\"width\": 10,"[..])
+            .expect("send");
+        Answer { status: resp.status().as_u16(), body: resp.body_mut().read_to_vec().expect("body") }
+    });
+}
+
+#[test]
+fn invalid_settings_are_422_and_name_the_field() {
+    let s = TestServer::start("http-settings", ServerConfig::default());
+    let cases = [
+        (serde_json::json!({"settings": {"width": 0}}), "settings.width"),
+        (serde_json::json!({"settings": {"height": 10_000_000}}), "settings.height"),
+        (serde_json::json!({"settings": {"spp": 0}}), "settings.spp"),
+        (serde_json::json!({"settings": {"dt_ps": -40.0}}), "settings.dt_ps"),
+        (serde_json::json!({"settings": {"bins": 4_000_000_000u64}}), "settings.bins"),
+        (serde_json::json!({"settings": {"widht": 10}}), "widht"),
+        (serde_json::json!({"tile": 0}), "tile"),
+        (
+            serde_json::json!({"scene": {"camera": {"look_from": [0,0,1], "look_at": [0,0,1], "up": [0,1,0], "vfov_deg": 40}, "objects": []}}),
+            "camera.look_at",
+        ),
+    ];
+    for (body, field) in cases {
+        rejected(&s, 422, field, || s.client(None).post_json("/v1/jobs", &body).expect("send"));
+    }
+}
+
+#[test]
+fn wrong_or_missing_token_is_401_and_healthz_is_open() {
+    let s = TestServer::start("http-token", ServerConfig { token: Some("s3cret".into()), ..ServerConfig::default() });
+    rejected(&s, 401, "token", || s.client(Some("wrong")).get("/v1/jobs").expect("send"));
+    rejected(&s, 401, "token", || s.client(None).post_json("/v1/jobs", &JobSpec::default()).expect("send"));
+    rejected(&s, 401, "token", || s.client(None).get("/metrics").expect("send"));
+    assert_eq!(s.client(None).get("/healthz").expect("healthz").status, 200);
+    assert_eq!(s.client(Some("s3cret")).get("/v1/jobs").expect("send").status, 200);
+}
+
+#[test]
+fn unknown_job_is_404() {
+    let s = TestServer::start("http-unknown", ServerConfig::default());
+    rejected(&s, 404, "not found", || s.client(None).get("/v1/jobs/0123456789abcdef").expect("send"));
+    rejected(&s, 404, "not found", || {
+        s.client(None).put_bytes("/v1/jobs/0123456789abcdef/units/0", b"x").expect("send")
+    });
+}
+
+#[test]
+fn chunk_for_the_wrong_unit_tile_or_bins_is_422() {
+    let s = TestServer::start("http-chunk", ServerConfig::default());
+    let (job, spec) = s.small_job(None);
+    let units = spec.validate().expect("valid").units();
+    // Unit 9 (tile 0, second batch) uploaded as unit 0: its header names unit 9.
+    let wrong_unit = chunk_for(&spec, &job, units[9], 20);
+    rejected(&s, 422, "unit", || {
+        s.client(None).put_bytes(&format!("/v1/jobs/{job}/units/0"), &wrong_unit).expect("send")
+    });
+    // Unit 0 claimed, but traced over another tile.
+    let moved = Unit { tile: TileRect { x0: 16, ..units[0].tile }, ..units[0] };
+    let wrong_tile = chunk_for(&spec, &job, moved, 20);
+    rejected(&s, 422, "data window", || {
+        s.client(None).put_bytes(&format!("/v1/jobs/{job}/units/0"), &wrong_tile).expect("send")
+    });
+    // Unit 0 with 30 bins where the job has 20.
+    let wrong_bins = chunk_for(&spec, &job, units[0], 30);
+    rejected(&s, 422, "bins", || {
+        s.client(None).put_bytes(&format!("/v1/jobs/{job}/units/0"), &wrong_bins).expect("send")
+    });
+    // A unit index the job does not have.
+    rejected(&s, 404, "unit 99", || {
+        s.client(None).put_bytes(&format!("/v1/jobs/{job}/units/99"), &wrong_unit).expect("send")
+    });
+}
+
+#[test]
+fn truncated_or_non_exr_body_is_422() {
+    let s = TestServer::start("http-truncated", ServerConfig::default());
+    let (job, spec) = s.small_job(None);
+    let unit = spec.validate().expect("valid").units()[0];
+    let good = chunk_for(&spec, &job, unit, 20);
+    rejected(&s, 422, "OpenEXR", || {
+        s.client(None).put_bytes(&format!("/v1/jobs/{job}/units/0"), &good[..good.len() / 2]).expect("send")
+    });
+    rejected(&s, 422, "OpenEXR", || {
+        s.client(None).put_bytes(&format!("/v1/jobs/{job}/units/0"), b"GIF89a not an exr").expect("send")
+    });
+    // The good chunk is then accepted, once.
+    let a = s.client(None).put_bytes(&format!("/v1/jobs/{job}/units/0"), &good).expect("send");
+    assert_eq!((a.status, error_text(&a)), (200, r#"{"status":"merged"}"#.to_string()));
+}
+
+#[test]
+fn oversized_body_is_413() {
+    let s = TestServer::start("http-oversized", ServerConfig { max_body_bytes: 1 << 20, ..ServerConfig::default() });
+    let (job, _) = s.small_job(None);
+    let big = vec![0u8; 2 << 20];
+    let before = snapshot_dir(&s.data);
+    let a = s.client(None).put_bytes(&format!("/v1/jobs/{job}/units/0"), &big).expect("send");
+    assert_eq!(a.status, 413);
+    assert_eq!(snapshot_dir(&s.data), before);
+}
+
+#[test]
+fn output_paths_cannot_leave_the_job() {
+    let s = TestServer::start("http-traversal", ServerConfig::default());
+    let (job, _) = s.small_job(None);
+    // Not done yet: outputs are a conflict, whatever the path.
+    rejected(&s, 409, "not done", || s.client(None).get(&format!("/v1/jobs/{job}/outputs/render.json")).expect("send"));
+    rejected(&s, 404, "not found", || s.client(None).get("/v1/jobs/..%2F..%2Fetc/outputs").expect("send"));
+}
