@@ -98,6 +98,9 @@ struct ServeArgs {
     /// Largest request body, MiB.
     #[arg(long = "max-body-mib", env = "LUX_MAX_BODY_MIB", default_value_t = 512)]
     max_body_mib: usize,
+    /// Write the per-bin EXR outputs as half floats (half the disk).
+    #[arg(long = "exr-half", env = "LUX_EXR_HALF")]
+    exr_half: bool,
     /// Memory budget of one full-frame time-bin shard, MiB (fixed per job at creation).
     #[arg(long = "shard-mib", env = "LUX_SHARD_MIB", default_value_t = 256)]
     shard_mib: u64,
@@ -299,6 +302,7 @@ fn serve(args: &ServeArgs) -> anyhow::Result<()> {
         token: args.token.clone().filter(|t| !t.is_empty()),
         lease_ttl: std::time::Duration::from_secs_f64(args.lease_ttl_s),
         max_body_bytes: args.max_body_mib << 20,
+        exr_precision: if args.exr_half { ExrPrecision::Half } else { ExrPrecision::Float },
         ..ServerConfig::default()
     };
     let state = AppState::new(registry, &config);

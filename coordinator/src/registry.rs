@@ -115,10 +115,10 @@ impl JobEntry {
     }
 
     /// Writes the outputs (blocking; run it off the async runtime).
-    pub fn finalize(&self) {
+    pub fn finalize(&self, precision: ExrPrecision) {
         let started = Instant::now();
         let out = self.store.out_dir();
-        let result = finalize(&self.store, &out, ExrPrecision::Float, find_ffmpeg().is_some()).and_then(|report| {
+        let result = finalize(&self.store, &out, precision, find_ffmpeg().is_some()).and_then(|report| {
             write_render_record(
                 &out,
                 &self.store,

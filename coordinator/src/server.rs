@@ -5,6 +5,7 @@
 //! through [`ApiError`].
 
 use crate::api_error::ApiError;
+use crate::finalize::ExrPrecision;
 use crate::job::JobSpec;
 use crate::leases::LeaseTable;
 use crate::registry::{JobEntry, JobStatus, Phase, Registry};
@@ -36,6 +37,8 @@ pub struct ServerConfig {
     pub max_body_bytes: usize,
     /// Longest a request may take.
     pub request_timeout: Duration,
+    /// Precision of the per-bin EXR outputs.
+    pub exr_precision: ExrPrecision,
 }
 
 impl Default for ServerConfig {
@@ -45,6 +48,7 @@ impl Default for ServerConfig {
             lease_ttl: Duration::from_secs(30),
             max_body_bytes: 512 << 20,
             request_timeout: Duration::from_secs(300),
+            exr_precision: ExrPrecision::Float,
         }
     }
 }
@@ -65,6 +69,7 @@ pub struct AppState {
     leases: Arc<Mutex<LeaseTable>>,
     token: Option<Arc<str>>,
     counters: Arc<Counters>,
+    exr_precision: ExrPrecision,
 }
 
 impl AppState {
@@ -75,6 +80,7 @@ impl AppState {
             leases: Arc::new(Mutex::new(LeaseTable::new(config.lease_ttl, format!("{started:x}")))),
             token: config.token.as_deref().map(Arc::from),
             counters: Arc::new(Counters::default()),
+            exr_precision: config.exr_precision,
         }
     }
 }
@@ -113,7 +119,7 @@ pub async fn run(
 ) -> std::io::Result<()> {
     for entry in state.registry.list() {
         if entry.phase() == Phase::Finalizing {
-            spawn_finalize(entry);
+            spawn_finalize(entry, state.exr_precision);
         }
     }
     let app = router(state, &config);
@@ -266,7 +272,7 @@ async fn upload_chunk(
             state.counters.chunks_merged.fetch_add(1, Ordering::Relaxed);
             entry.note_merge();
             if entry.begin_finalizing() {
-                spawn_finalize(entry.clone());
+                spawn_finalize(entry.clone(), state.exr_precision);
             }
             UploadStatus::Merged
         }
@@ -278,9 +284,9 @@ async fn upload_chunk(
     Ok(Json(UploadReply { status }))
 }
 
-fn spawn_finalize(entry: Arc<JobEntry>) {
+fn spawn_finalize(entry: Arc<JobEntry>, precision: ExrPrecision) {
     tracing::info!(job = %entry.store.job.id, "all units merged; finalising");
-    tokio::task::spawn_blocking(move || entry.finalize());
+    tokio::task::spawn_blocking(move || entry.finalize(precision));
 }
 
 fn done_entry(state: &AppState, id: &str) -> Result<Arc<JobEntry>, ApiError> {

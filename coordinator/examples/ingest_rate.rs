@@ -1,0 +1,64 @@
+//! How fast one coordinator validates and reduces chunks: the work behind
+//! `PUT /v1/jobs/{id}/units/{unit}` (decode, check, merge into every shard's
+//! accumulator, atomic writes), without the HTTP transfer.
+//!
+//! `cargo run --release -p lux-coordinator --example ingest_rate -- [WIDTH HEIGHT BINS BATCHES THREADS]`
+//! (default 640 480 200 4 2). Chunks are traced first (not timed) at 1 spp
+//! per unit, then ingested by THREADS threads, each taking whole tiles.
+
+use lux_common::chunk::encode_chunk;
+use lux_common::render::render_unit;
+use lux_coordinator::job::JobSpec;
+use lux_coordinator::store::Store;
+use std::time::Instant;
+
+fn main() {
+    let arg = |i: usize, default: u64| std::env::args().nth(i).and_then(|s| s.parse().ok()).unwrap_or(default);
+    let (width, height, bins, batches, threads) = (arg(1, 640), arg(2, 480), arg(3, 200), arg(4, 4), arg(5, 2));
+    let dir = std::env::temp_dir().join(format!("lux-ingest-{}", std::process::id()));
+    let store = Store::open(&dir).expect("store");
+    let mut spec = JobSpec { batch_spp: Some(1), ..Default::default() };
+    spec.settings.width = width as u32;
+    spec.settings.height = height as u32;
+    spec.settings.bins = bins as u32;
+    spec.settings.spp = batches;
+    let job = store.create_job(&spec).expect("job");
+    let units = job.units().to_vec();
+    eprintln!(
+        "tracing {} units of {width}×{height}×{bins} ({} shards of {} bins)…",
+        units.len(),
+        job.shard_count(),
+        job.shard_bins()
+    );
+    let chunks: Vec<(u32, Vec<u8>)> = units
+        .iter()
+        .map(|u| {
+            let hist = render_unit(&job.job.scene, &job.job.settings, u).expect("render");
+            (u.index, encode_chunk(&hist, &job.chunk_info(u), job.shard_bins()).expect("encode"))
+        })
+        .collect();
+    let bytes: usize = chunks.iter().map(|(_, c)| c.len()).sum();
+    let tiles = job.job.tile_count() as usize;
+    let started = Instant::now();
+    std::thread::scope(|s| {
+        for t in 0..threads as usize {
+            let (job, chunks) = (&job, &chunks);
+            s.spawn(move || {
+                for (unit, chunk) in chunks.iter().filter(|(u, _)| (*u as usize % tiles) % threads as usize == t) {
+                    job.ingest(*unit, chunk).expect("ingest");
+                }
+            });
+        }
+    });
+    let secs = started.elapsed().as_secs_f64();
+    assert!(job.is_complete());
+    println!(
+        "ingested {} units ({:.1} MB of chunks, {:.2} MB each) in {secs:.2} s with {threads} threads: {:.1} units/s, {:.1} MB/s",
+        chunks.len(),
+        bytes as f64 / 1e6,
+        bytes as f64 / 1e6 / chunks.len() as f64,
+        chunks.len() as f64 / secs,
+        bytes as f64 / 1e6 / secs
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
