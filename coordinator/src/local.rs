@@ -2,7 +2,7 @@
 
 use crate::finalize::{ExrPrecision, FinalReport, finalize, write_render_record};
 use crate::job::JobSpec;
-use crate::store::{Ingest, Store};
+use crate::store::Store;
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 use lux_common::chunk::encode_chunk;
@@ -57,9 +57,7 @@ pub fn render_local(spec: &JobSpec, options: &LocalOptions) -> anyhow::Result<Lo
         let hist = render_unit(&job.job.scene, &job.job.settings, unit)?;
         paths += unit.tile.pixel_count() as u64 * unit.samples.count;
         let bytes = encode_chunk(&hist, &job.chunk_info(unit), job.shard_bins())?;
-        match job.ingest(unit.index, &bytes)? {
-            Ingest::Merged | Ingest::Duplicate => {}
-        }
+        job.ingest(unit.index, &bytes)?;
         bar.inc(1);
     }
     let render_seconds = started.elapsed().as_secs_f64();

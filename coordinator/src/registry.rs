@@ -2,8 +2,8 @@
 
 use crate::finalize::{ExrPrecision, finalize, find_ffmpeg, write_render_record};
 use crate::job::JobSpec;
-use crate::store::JobStore;
-use crate::store::{Store, StoreError};
+
+use crate::store::{JobStore, Store, StoreError};
 use serde::Serialize;
 use std::sync::{Arc, Mutex, RwLock};
 use std::time::Instant;

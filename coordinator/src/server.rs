@@ -13,7 +13,7 @@ use crate::store::Ingest;
 use axum::body::Bytes;
 use axum::extract::rejection::JsonRejection;
 use axum::extract::{DefaultBodyLimit, Path, Request, State};
-use axum::http::{HeaderMap, StatusCode, header};
+use axum::http::{StatusCode, header};
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post, put};
@@ -368,7 +368,7 @@ async fn get_output(
     Ok(([(header::CONTENT_TYPE, content_type)], bytes).into_response())
 }
 
-async fn metrics(State(state): State<AppState>, _headers: HeaderMap) -> impl IntoResponse {
+async fn metrics(State(state): State<AppState>) -> impl IntoResponse {
     let jobs = state.registry.list();
     let mut by_phase = std::collections::BTreeMap::new();
     let (mut units_done, mut units_total) = (0usize, 0usize);

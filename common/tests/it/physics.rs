@@ -308,3 +308,38 @@ fn sphere_light_over_lambertian_quad_matches_closed_form() {
         }
     }
 }
+
+/// Light inside glass travels n times its geometric length of optical path.
+/// An emitter wall 2 m from the camera seen straight through a glass sphere
+/// (n = 1.5, radius 0.5 m, centred on the axis): the central pixel's light
+/// arrives after (2 + (n − 1)·2r)/c = 2.5 m/c, not 2 m/c. With a delta pulse
+/// and 1 ps bins (0.3 mm of light) over 6–9 ns, which holds both candidate
+/// times, the first lit bin must be that bin, ±1 for the off-axis spread of a
+/// 0.05° pixel.
+#[test]
+fn dielectric_delays_light_by_its_optical_path() {
+    let json = r#"{"camera": {"look_from": [0, 0, 0], "look_at": [0, 0, -1], "up": [0, 1, 0], "vfov_deg": 0.5},
+        "objects": [
+          {"shape": {"type": "quad", "corner": [-5, -5, -2], "edge_u": [10, 0, 0], "edge_v": [0, 10, 0]}, "material": {"type": "emitter", "radiance": [1, 1, 1]}},
+          {"shape": {"type": "sphere", "center": [0, 0, -1], "radius": 0.5}, "material": {"type": "dielectric", "ior": 1.5}}
+        ]}"#;
+    let scene = SceneSpec::parse(json).expect("valid");
+    let s = settings(RenderSettingsSpec {
+        width: 11,
+        height: 11,
+        spp: 64,
+        bins: 3000,
+        dt_ps: 1.0,
+        t0_ps: 6000.0,
+        sigma_ps: 0.0,
+        ..Default::default()
+    });
+    let hist = render_unit(&scene, &s, &full_frame(&s, 0, 64)).expect("render");
+    let first = (0..s.bins().count()).find(|&k| hist.get(5, 5, k, 0) > 0.0).expect("the centre pixel is lit") as i64;
+    let expected = ((2.5 / C - s.bins().t0_s()) / s.bins().dt_s()).floor() as i64;
+    let vacuum = ((2.0 / C - s.bins().t0_s()) / s.bins().dt_s()).floor() as i64;
+    assert!(
+        (first - expected).abs() <= 1,
+        "first lit bin {first}, optical path gives {expected} (vacuum would be {vacuum})"
+    );
+}
