@@ -5,7 +5,7 @@
 //! image, the energy curve and the luminance histogram. Pass 2 tone-maps the
 //! frames with the one global exposure, reading the bins back one at a time.
 
-use crate::store::{JobStore, StoreError, atomic_write};
+use crate::store::{JobStore, StoreError, atomic_write, replace_file};
 use crate::tonemap::{LuminanceHistogram, exposure, luminance, steady_exposure, tone_map};
 use exr::prelude::*;
 use rayon::prelude::*;
@@ -215,7 +215,7 @@ fn write_exr(path: &Path, w: usize, h: usize, plane: &[f64], precision: ExrPreci
         .to_buffered(&mut bytes),
     };
     result.map_err(|e| output_error(path, e))?;
-    atomic_write(path, bytes.get_ref())?;
+    replace_file(path, bytes.get_ref())?;
     Ok(())
 }
 
@@ -241,6 +241,13 @@ fn read_exr(path: &Path) -> Result<Vec<f64>, FinalizeError> {
 }
 
 fn write_png(path: &Path, w: usize, h: usize, plane: &[f64], exposure: f64) -> Result<(), FinalizeError> {
+    let bytes = encode_png(w, h, plane, exposure).map_err(|e| output_error(path, e))?;
+    replace_file(path, &bytes)?;
+    Ok(())
+}
+
+/// A tone-mapped sRGB PNG of a row-major linear RGB plane.
+pub fn encode_png(w: usize, h: usize, plane: &[f64], exposure: f64) -> Result<Vec<u8>, image::ImageError> {
     let mut pixels = Vec::with_capacity(w * h * 3);
     for px in plane.chunks_exact(3) {
         pixels.extend_from_slice(&tone_map([px[0] as f32, px[1] as f32, px[2] as f32], exposure));
@@ -248,10 +255,50 @@ fn write_png(path: &Path, w: usize, h: usize, plane: &[f64], exposure: f64) -> R
     let mut bytes = Cursor::new(Vec::new());
     image::RgbImage::from_raw(w as u32, h as u32, pixels)
         .expect("buffer matches size")
-        .write_to(&mut bytes, image::ImageFormat::Png)
-        .map_err(|e| output_error(path, e))?;
-    atomic_write(path, bytes.get_ref())?;
-    Ok(())
+        .write_to(&mut bytes, image::ImageFormat::Png)?;
+    Ok(bytes.into_inner())
+}
+
+/// The early preview: the steady image of whatever is merged so far, as a
+/// PNG. Each (shard, tile) accumulator is divided by the samples it holds,
+/// so a tile with fewer batches merged is noisier, not darker. `None` until
+/// a unit is merged. Reads every accumulator: cheap for previews of small
+/// jobs, a full pass over the store for big ones.
+pub fn preview_png(store: &JobStore) -> Result<Option<Vec<u8>>, FinalizeError> {
+    let settings = &store.job.settings;
+    let (w, h) = (settings.width() as usize, settings.height() as usize);
+    let units = store.units();
+    let mut plane = vec![0.0f64; w * h * 3];
+    let mut any = false;
+    for tile in 0..store.job.tile_count() as usize {
+        for shard in 0..store.shard_count() {
+            let Some(acc) = store.read_accumulator(shard, tile)? else { continue };
+            let samples: u64 =
+                acc.header.units.iter().filter_map(|&u| units.get(u as usize)).map(|u| u.samples.count).sum();
+            if samples == 0 {
+                continue;
+            }
+            any = true;
+            let (t, k) = (acc.header.tile, acc.header.bin_count as usize);
+            for (i, px) in acc.sums.chunks_exact(k * 3).enumerate() {
+                let (x, y) = (t.x0 as usize + i % t.width as usize, t.y0 as usize + i / t.width as usize);
+                for b in 0..k {
+                    for c in 0..3 {
+                        plane[(y * w + x) * 3 + c] += px[b * 3 + c] / samples as f64;
+                    }
+                }
+            }
+        }
+    }
+    if !any {
+        return Ok(None);
+    }
+    let mut hist = LuminanceHistogram::default();
+    for px in plane.chunks_exact(3) {
+        hist.add(luminance([px[0] as f32, px[1] as f32, px[2] as f32]));
+    }
+    let png = encode_png(w, h, &plane, steady_exposure(&hist)).map_err(|e| output_error(store.dir(), e))?;
+    Ok(Some(png))
 }
 
 /// `ffmpeg` on PATH, if any.

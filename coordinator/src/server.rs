@@ -5,7 +5,7 @@
 //! through [`ApiError`].
 
 use crate::api_error::ApiError;
-use crate::finalize::ExrPrecision;
+use crate::finalize::{ExrPrecision, preview_png};
 use crate::job::JobSpec;
 use crate::leases::LeaseTable;
 use crate::registry::{JobEntry, JobStatus, Phase, Registry};
@@ -93,6 +93,7 @@ pub fn router(state: AppState, config: &ServerConfig) -> Router {
         .route("/v1/jobs/{id}", get(job_status))
         .route("/v1/jobs/{id}/spec", get(job_spec))
         .route("/v1/jobs/{id}/cancel", post(cancel_job))
+        .route("/v1/jobs/{id}/preview.png", get(preview))
         .route("/v1/jobs/{id}/outputs", get(list_outputs))
         .route("/v1/jobs/{id}/outputs/{*path}", get(get_output))
         .route("/v1/jobs/{id}/units/{unit}", put(upload_chunk))
@@ -287,6 +288,18 @@ async fn upload_chunk(
 fn spawn_finalize(entry: Arc<JobEntry>, precision: ExrPrecision) {
     tracing::info!(job = %entry.store.job.id, "all units merged; finalising");
     tokio::task::spawn_blocking(move || entry.finalize(precision));
+}
+
+async fn preview(State(state): State<AppState>, Path(id): Path<String>) -> Result<Response, ApiError> {
+    let entry = find(&state, &id)?;
+    let png = tokio::task::spawn_blocking(move || preview_png(&entry.store))
+        .await
+        .map_err(|e| ApiError::Internal(e.to_string()))?
+        .map_err(|e| ApiError::Internal(e.to_string()))?;
+    match png {
+        Some(bytes) => Ok(([(header::CONTENT_TYPE, "image/png")], bytes).into_response()),
+        None => Err(ApiError::Conflict(format!("job {id} has no merged unit yet; its preview does not exist"))),
+    }
 }
 
 fn done_entry(state: &AppState, id: &str) -> Result<Arc<JobEntry>, ApiError> {

@@ -7,7 +7,8 @@
 //! ```
 //!
 //! Every file is written to a temporary name, fsynced, and renamed into
-//! place, so a crash leaves either the old or the new accumulator. Each
+//! place, so a crash leaves either the old or the new accumulator, never a
+//! half-merged one. Each
 //! accumulator lists the units merged into it, so a unit is merged into a
 //! shard at most once even if it is uploaded twice or the process dies
 //! between shards; on open, a job's progress is rebuilt from those lists.
@@ -66,8 +67,23 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> StoreError + '_ {
     move |source| StoreError::Io { path: path.to_path_buf(), source }
 }
 
-/// Writes `bytes` to `path` atomically: temporary file, fsync, rename, fsync of the directory.
+/// Writes `bytes` to `path` atomically: temporary file, fsync, rename, fsync
+/// of the directory (so the new name itself survives a power failure).
 pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
+    write_replacing(path, bytes, true)
+}
+
+/// Like [`atomic_write`] without the directory fsync: after a power failure
+/// the path holds the old or the new contents, whole. For files whose loss
+/// is recovered by redoing work: an accumulator carries its own unit list,
+/// so a lost rename only means those units are traced again; outputs are
+/// rewritten when `render.json` is missing. The directory fsync per
+/// accumulator cost a large share of the ingest time.
+pub fn replace_file(path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
+    write_replacing(path, bytes, false)
+}
+
+fn write_replacing(path: &Path, bytes: &[u8], sync_dir: bool) -> Result<(), StoreError> {
     static COUNTER: AtomicU64 = AtomicU64::new(0);
     let dir = path.parent().expect("store paths have a parent");
     fs::create_dir_all(dir).map_err(io(dir))?;
@@ -78,7 +94,10 @@ pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
         f.write_all(bytes).map_err(io(&tmp))?;
         f.sync_all().map_err(io(&tmp))?;
         fs::rename(&tmp, path).map_err(io(path))?;
-        fs::File::open(dir).and_then(|d| d.sync_all()).map_err(io(dir))
+        if sync_dir {
+            fs::File::open(dir).and_then(|d| d.sync_all()).map_err(io(dir))?;
+        }
+        Ok(())
     })();
     if result.is_err() {
         let _ = fs::remove_file(&tmp);
@@ -370,7 +389,7 @@ impl JobStore {
             if shard == 0 {
                 acc.header.dropped += decoded.dropped;
             }
-            atomic_write(&path, &acc.encode())?;
+            replace_file(&path, &acc.encode())?;
             merged_any = true;
         }
         self.done.lock().expect("lock")[unit_index as usize] = true;

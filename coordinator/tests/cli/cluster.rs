@@ -152,3 +152,35 @@ pub fn snapshot_dir(dir: &std::path::Path) -> Vec<(String, Vec<u8>)> {
     out.sort();
     out
 }
+
+fn sigterm(child: &std::process::Child) {
+    let status = std::process::Command::new("kill").args(["-TERM", &child.id().to_string()]).status().expect("kill");
+    assert!(status.success());
+}
+
+fn exit_within(child: &mut std::process::Child, limit: Duration) -> std::process::ExitStatus {
+    let started = Instant::now();
+    loop {
+        if let Some(status) = child.try_wait().expect("wait") {
+            return status;
+        }
+        assert!(started.elapsed() < limit, "did not exit within {limit:?} of SIGTERM");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// SIGTERM: an idle worker and the coordinator both exit promptly and with
+/// status 0 (graceful shutdown, not a crash).
+#[test]
+fn sigterm_stops_worker_and_coordinator_cleanly() {
+    let dir = temp_dir("sigterm");
+    let port = free_port();
+    let mut coordinator = start_coordinator(port, &dir.join("data"), &[]);
+    let mut worker = start_worker(port);
+    std::thread::sleep(Duration::from_millis(300)); // the worker is polling
+    sigterm(&worker.0);
+    assert!(exit_within(&mut worker.0, Duration::from_secs(10)).success());
+    sigterm(&coordinator.0);
+    assert!(exit_within(&mut coordinator.0, Duration::from_secs(10)).success());
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -218,3 +218,30 @@ fn output_paths_cannot_leave_the_job() {
     rejected(&s, 409, "not done", || s.client(None).get(&format!("/v1/jobs/{job}/outputs/render.json")).expect("send"));
     rejected(&s, 404, "not found", || s.client(None).get("/v1/jobs/..%2F..%2Fetc/outputs").expect("send"));
 }
+
+/// The early preview: 409 before any unit is merged, then a PNG of the
+/// whole frame in which the merged tile is lit and the others are black.
+#[test]
+fn preview_exists_after_the_first_merge() {
+    let s = TestServer::start("http-preview", ServerConfig::default());
+    let (job, spec) = s.small_job(None);
+    rejected(&s, 409, "no merged unit", || s.client(None).get(&format!("/v1/jobs/{job}/preview.png")).expect("send"));
+    // Tile 1 (top centre) sees the emitter, whose light is the only light
+    // inside this job's 4 ns window.
+    let unit = spec.validate().expect("valid").units()[1];
+    let chunk = chunk_for(&spec, &job, unit, 20);
+    assert_eq!(s.client(None).put_bytes(&format!("/v1/jobs/{job}/units/1"), &chunk).expect("send").status, 200);
+    let a = s.client(None).get(&format!("/v1/jobs/{job}/preview.png")).expect("send");
+    assert_eq!(a.status, 200);
+    let image = image::load_from_memory(&a.body).expect("a PNG").to_rgb8();
+    assert_eq!(image.dimensions(), (48, 36));
+    let brightness = |x0: u32, y0: u32| -> u64 {
+        (y0..y0 + 16)
+            .flat_map(|y| (x0..x0 + 16).map(move |x| (x, y)))
+            .map(|(x, y)| image.get_pixel(x, y).0.iter().map(|&v| v as u64).sum::<u64>())
+            .sum()
+    };
+    // Tile 1 spans (16, 0) to (32, 16); tile 0, unmerged, (0, 0) to (16, 16).
+    assert!(brightness(16, 0) > 0, "the merged tile is black");
+    assert_eq!(brightness(0, 0), 0, "an unmerged tile is lit");
+}
