@@ -49,24 +49,8 @@ fn three_workers_equal_the_local_render() {
 }
 
 /// A bigger job for the kill test: 12 tiles × 8 batches = 96 units.
-const BIGGER: &[&str] = &[
-    "--width",
-    "64",
-    "--height",
-    "48",
-    "--tile",
-    "16",
-    "--spp",
-    "16",
-    "--batch-spp",
-    "2",
-    "--bins",
-    "60",
-    "--dt-ps",
-    "100",
-    "--no-video",
-    "--quiet",
-];
+#[rustfmt::skip]
+const BIGGER: &[&str] = &["--width", "64", "--height", "48", "--tile", "16", "--spp", "16", "--batch-spp", "2", "--bins", "60", "--dt-ps", "100", "--no-video", "--quiet"];
 
 /// DESIGN.md invariant 3: the coordinator is SIGKILLed mid-render and
 /// restarted on the same data, and a worker is SIGKILLed mid-unit; the job

@@ -6,24 +6,8 @@ use std::time::{Duration, Instant};
 
 /// A small job: 48×36 pixels in 16-pixel tiles (9 tiles), 8 spp in batches
 /// of 2 (4 batches): 36 units, 60 bins.
-pub const SMALL: &[&str] = &[
-    "--width",
-    "48",
-    "--height",
-    "36",
-    "--tile",
-    "16",
-    "--spp",
-    "8",
-    "--batch-spp",
-    "2",
-    "--bins",
-    "60",
-    "--dt-ps",
-    "100",
-    "--no-video",
-    "--quiet",
-];
+#[rustfmt::skip]
+pub const SMALL: &[&str] = &["--width", "48", "--height", "36", "--tile", "16", "--spp", "8", "--batch-spp", "2", "--bins", "60", "--dt-ps", "100", "--no-video", "--quiet"];
 
 #[test]
 fn render_writes_every_output() {
