@@ -90,7 +90,10 @@ pub fn run(config: &WorkerConfig, stop: &AtomicBool) -> anyhow::Result<WorkerSta
             None => {
                 let a = client.get(&format!("/v1/jobs/{}/spec", grant.job_id)).context("fetching the job spec")?;
                 if a.status != 200 {
+                    // The lease expires and the unit goes elsewhere; pause so
+                    // a job whose spec cannot be read is not leased in a tight loop.
                     tracing::warn!(status = a.status, error = %error_text(&a), "job spec unavailable; skipping lease");
+                    nap(config.max_backoff, stop);
                     continue;
                 }
                 let spec: JobSpec = serde_json::from_slice(&a.body).context("job spec")?;
