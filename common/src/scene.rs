@@ -342,6 +342,12 @@ mod tests {
     }
 
     #[test]
+    fn shipped_example_scene_is_valid() {
+        let scene = SceneSpec::parse(include_str!("../../scenes/floor-and-light.json")).expect("valid");
+        assert_eq!((scene.objects().len(), scene.lights().len()), (2, 1));
+    }
+
+    #[test]
     fn negative_radius_names_field() {
         let e = error_of(&with_object(
             r#"{"shape": {"type": "sphere", "center": [0,0,0], "radius": -0.1}, "material": {"type": "lambertian", "albedo": [1,1,1]}}"#,

@@ -377,7 +377,6 @@ fn worker(args: &WorkerArgs) -> anyhow::Result<()> {
         token: args.client.token.clone(),
         name: args.name.clone().unwrap_or_else(lux_worker::default_name),
         max_backoff: std::time::Duration::from_secs(2),
-        max_units: None,
     };
     let stats = lux_worker::run(&config, &stop)?;
     eprintln!(

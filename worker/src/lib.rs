@@ -28,8 +28,6 @@ pub struct WorkerConfig {
     pub name: String,
     /// Longest wait between polls when there is no work or the coordinator is unreachable.
     pub max_backoff: Duration,
-    /// Stop after this many units (tests and benchmarks); `None` runs until stopped.
-    pub max_units: Option<u64>,
 }
 
 /// What a worker did before it stopped.
@@ -51,14 +49,13 @@ fn nap(d: Duration, stop: &AtomicBool) {
     }
 }
 
-/// Runs until `stop` is set (then finishes and uploads the unit in hand) or
-/// `max_units` are done.
+/// Runs until `stop` is set, then finishes and uploads the unit in hand.
 pub fn run(config: &WorkerConfig, stop: &AtomicBool) -> anyhow::Result<WorkerStats> {
     let client = Client::new(&config.coordinator, config.token.clone());
     let mut jobs: HashMap<String, Arc<ValidJob>> = HashMap::new();
     let mut stats = WorkerStats::default();
     let mut backoff = Duration::from_millis(50);
-    while !stop.load(Ordering::Relaxed) && config.max_units.is_none_or(|m| stats.units_uploaded < m) {
+    while !stop.load(Ordering::Relaxed) {
         let grant = match client.post_json("/v1/leases", &LeaseRequest { worker: config.name.clone() }) {
             Ok(a) if a.status == 200 => serde_json::from_slice::<LeaseGrant>(&a.body).context("lease answer")?,
             Ok(a) if a.status == 204 => {
@@ -88,7 +85,14 @@ pub fn run(config: &WorkerConfig, stop: &AtomicBool) -> anyhow::Result<WorkerSta
         let job = match jobs.get(&grant.job_id) {
             Some(j) => j.clone(),
             None => {
-                let a = client.get(&format!("/v1/jobs/{}/spec", grant.job_id)).context("fetching the job spec")?;
+                let a = match client.get(&format!("/v1/jobs/{}/spec", grant.job_id)) {
+                    Ok(a) => a,
+                    Err(e) => {
+                        tracing::warn!(error = %e, "coordinator unreachable fetching the job spec; retrying");
+                        nap(config.max_backoff, stop);
+                        continue;
+                    }
+                };
                 if a.status != 200 {
                     // The lease expires and the unit goes elsewhere; pause so
                     // a job whose spec cannot be read is not leased in a tight loop.
@@ -126,8 +130,12 @@ pub fn run(config: &WorkerConfig, stop: &AtomicBool) -> anyhow::Result<WorkerSta
             frame_height: job.settings.height(),
             bins: job.settings.bins().count(),
         };
-        let chunk = encode_chunk(&hist, &info, grant.shard_bins).context("encoding the chunk")?;
-        upload(&client, config, &grant, &chunk, stop, &mut stats);
+        match encode_chunk(&hist, &info, grant.shard_bins) {
+            Ok(chunk) => upload(&client, config, &grant, &chunk, stop, &mut stats),
+            // Sums past f32's range cannot travel; the unit is not uploaded
+            // and the coordinator's log will show its lease expiring.
+            Err(e) => tracing::error!(error = %e, "cannot encode this unit's chunk; skipping"),
+        }
     }
     Ok(stats)
 }

@@ -46,7 +46,6 @@ fn main() -> anyhow::Result<()> {
         token: args.token,
         name: args.name.unwrap_or_else(lux_worker::default_name),
         max_backoff: Duration::from_secs_f64(args.max_backoff_s.clamp(0.01, 60.0)),
-        max_units: None,
     };
     let stats = run(&config, &stop)?;
     tracing::info!(
