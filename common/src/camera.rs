@@ -40,21 +40,6 @@ impl Camera {
         let target = self.top_left + self.horizontal * s + self.vertical * t;
         Ray { origin: self.origin, dir: (target - self.origin).normalize() }
     }
-
-    /// Image coordinates of the point `p` (the inverse of [`Camera::ray`]),
-    /// or `None` when p is behind the camera.
-    pub fn project(&self, p: DVec3) -> Option<(f64, f64)> {
-        let forward = self.top_left + 0.5 * (self.horizontal + self.vertical) - self.origin;
-        let d = p - self.origin;
-        let depth = d.dot(forward) / forward.length_squared();
-        if depth <= 0.0 {
-            return None;
-        }
-        let on_plane = self.origin + d / depth - self.top_left;
-        let s = on_plane.dot(self.horizontal) / self.horizontal.length_squared();
-        let t = on_plane.dot(self.vertical) / self.vertical.length_squared();
-        Some((s, t))
-    }
 }
 
 #[cfg(test)]
@@ -78,15 +63,5 @@ mod tests {
         assert!((angle - 20.0).abs() < 1e-9, "{angle}");
         // Left of the image is −x.
         assert!(camera().ray(0.0, 0.5).dir.x < 0.0);
-    }
-
-    #[test]
-    fn project_inverts_ray() {
-        let c = camera();
-        for (s, t) in [(0.1, 0.2), (0.5, 0.5), (0.9, 0.7)] {
-            let p = c.ray(s, t).at(2.5);
-            let (s2, t2) = c.project(p).expect("in front");
-            assert!((s - s2).abs() < 1e-12 && (t - t2).abs() < 1e-12);
-        }
     }
 }

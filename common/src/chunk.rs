@@ -187,14 +187,8 @@ pub fn chunk_image(hist: &TileHistogram, info: &ChunkInfo, shard_bins: u32) -> R
     Ok(Image::from_layers(shared, layers))
 }
 
-/// A decoded chunk.
-#[derive(Debug, Clone, PartialEq)]
-pub struct DecodedChunk {
-    pub histogram: TileHistogram,
-}
-
 /// Decodes and checks a chunk against what the receiver expects.
-pub fn decode_chunk(bytes: &[u8], expected: &ChunkInfo) -> Result<DecodedChunk, ChunkError> {
+pub fn decode_chunk(bytes: &[u8], expected: &ChunkInfo) -> Result<TileHistogram, ChunkError> {
     // The exr crate reports malformed input as errors; the catch is a second
     // line of defence, since a decoder that panics on hostile bytes would take
     // its caller down with it.
@@ -204,7 +198,7 @@ pub fn decode_chunk(bytes: &[u8], expected: &ChunkInfo) -> Result<DecodedChunk, 
     }
 }
 
-fn decode_unguarded(bytes: &[u8], expected: &ChunkInfo) -> Result<DecodedChunk, ChunkError> {
+fn decode_unguarded(bytes: &[u8], expected: &ChunkInfo) -> Result<TileHistogram, ChunkError> {
     let malformed = |e: exr::error::Error| ChunkError::Malformed(e.to_string());
     // Headers first: nothing is decompressed until they match the expectation.
     let meta = exr::meta::MetaData::read_from_buffered(Cursor::new(bytes), true).map_err(malformed)?;
@@ -336,7 +330,7 @@ fn decode_unguarded(bytes: &[u8], expected: &ChunkInfo) -> Result<DecodedChunk, 
         }
     }
     hist.dropped = dropped;
-    Ok(DecodedChunk { histogram: hist })
+    Ok(hist)
 }
 
 fn parse_channel(name: &str, bins: u32) -> Option<(u32, usize)> {

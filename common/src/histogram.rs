@@ -29,11 +29,6 @@ impl TileHistogram {
         TileHistogram { rect, bins, data, dropped: 0 }
     }
 
-    /// From raw data in this type's layout; `None` if the length is wrong.
-    pub fn from_data(rect: TileRect, bins: u32, data: Vec<f64>, dropped: u64) -> Option<TileHistogram> {
-        (data.len() == rect.pixel_count() * bins as usize * 3).then_some(TileHistogram { rect, bins, data, dropped })
-    }
-
     pub fn rect(&self) -> TileRect {
         self.rect
     }

@@ -65,10 +65,6 @@ impl ShadingPoint {
 }
 
 impl Material {
-    pub fn is_emitter(&self) -> bool {
-        matches!(self, Material::Emitter { .. })
-    }
-
     /// Whether light sampling is worthwhile here (a lobe with a pdf).
     pub fn has_diffuse_lobe(&self) -> bool {
         matches!(self, Material::Lambertian { .. })

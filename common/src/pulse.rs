@@ -108,16 +108,6 @@ impl Pulse {
             }
         }
     }
-
-    /// Earliest delay (relative to the pulse centre) at which any energy is
-    /// emitted, seconds (≤ 0). Used to derive automatic time windows.
-    pub fn lead_s(&self) -> f64 {
-        match *self {
-            Pulse::Delta => 0.0,
-            Pulse::Gaussian { sigma_s } => -GAUSSIAN_WINDOW_SIGMAS * sigma_s,
-            Pulse::Box { width_s } => -0.5 * width_s,
-        }
-    }
 }
 
 /// The standard normal CDF Φ tabulated on [−8, 8] and interpolated by cubic

@@ -1,5 +1,6 @@
 //! Rendering one unit: every pixel of a tile, a range of samples each, on all cores.
 
+use crate::camera::Camera;
 use crate::histogram::TileHistogram;
 use crate::integrator::trace_path;
 use crate::job::{TileRect, Unit};
@@ -45,6 +46,7 @@ fn check_unit(settings: &RenderSettings, unit: &Unit) -> Result<(), RenderError>
 pub fn render_unit(scene: &Scene, settings: &RenderSettings, unit: &Unit) -> Result<TileHistogram, RenderError> {
     check_unit(settings, unit)?;
     let tile = unit.tile;
+    let camera = scene.camera(settings.width() as f64 / settings.height() as f64);
     let mut hist = TileHistogram::new(tile, settings.bins().count());
     let row_len = tile.width as usize * hist.pixel_stride();
     let stride = hist.pixel_stride();
@@ -57,6 +59,7 @@ pub fn render_unit(scene: &Scene, settings: &RenderSettings, unit: &Unit) -> Res
             for (col, px) in data.chunks_exact_mut(stride).enumerate() {
                 dropped += trace_pixel(
                     scene,
+                    &camera,
                     settings,
                     unit,
                     tile.x0 + col as u32,
@@ -84,10 +87,11 @@ pub fn render_unit(scene: &Scene, settings: &RenderSettings, unit: &Unit) -> Res
 pub fn render_unit_steady(scene: &Scene, settings: &RenderSettings, unit: &Unit) -> Result<Vec<[f64; 3]>, RenderError> {
     check_unit(settings, unit)?;
     let tile = unit.tile;
+    let camera = scene.camera(settings.width() as f64 / settings.height() as f64);
     let mut out = vec![[0.0; 3]; tile.pixel_count()];
     out.par_chunks_mut(tile.width as usize).enumerate().for_each(|(row, data)| {
         for (col, px) in data.iter_mut().enumerate() {
-            trace_pixel(scene, settings, unit, tile.x0 + col as u32, tile.y0 + row as u32, |_, radiance| {
+            trace_pixel(scene, &camera, settings, unit, tile.x0 + col as u32, tile.y0 + row as u32, |_, radiance| {
                 px[0] += radiance.x;
                 px[1] += radiance.y;
                 px[2] += radiance.z;
@@ -101,6 +105,7 @@ pub fn render_unit_steady(scene: &Scene, settings: &RenderSettings, unit: &Unit)
 #[inline]
 fn trace_pixel(
     scene: &Scene,
+    camera: &Camera,
     settings: &RenderSettings,
     unit: &Unit,
     x: u32,
@@ -108,7 +113,6 @@ fn trace_pixel(
     mut deposit: impl FnMut(f64, glam::DVec3),
 ) -> u64 {
     let (w, h) = (settings.width() as f64, settings.height() as f64);
-    let camera = scene.camera(w / h);
     let pixel_index = y as u64 * settings.width() as u64 + x as u64;
     let mut dropped = 0;
     for sample in unit.samples.start..unit.samples.end() {

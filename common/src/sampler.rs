@@ -39,11 +39,6 @@ impl SampleStream {
     pub fn next_3d(&mut self) -> DVec3 {
         DVec3::new(self.next_f64(), self.next_f64(), self.next_f64())
     }
-
-    /// How many numbers this stream has handed out.
-    pub fn dimensions_used(&self) -> u64 {
-        self.dimension
-    }
 }
 
 /// SplitMix64's increment: an odd constant near 2^64 / golden ratio.

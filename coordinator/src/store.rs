@@ -157,10 +157,6 @@ impl Store {
         Ok(Store { root, shard_budget_bytes })
     }
 
-    pub fn root(&self) -> &Path {
-        &self.root
-    }
-
     fn job_dir(&self, id: &str) -> PathBuf {
         self.root.join("jobs").join(id)
     }
@@ -348,7 +344,7 @@ impl JobStore {
         if self.is_done(unit_index) {
             return Ok(Ingest::Duplicate);
         }
-        let decoded = decode_chunk(bytes, &self.chunk_info(&unit))?.histogram;
+        let decoded = decode_chunk(bytes, &self.chunk_info(&unit))?;
         let tiles = self.job.tile_count() as usize;
         let tile = unit_index as usize % tiles;
         let _guard = self.tile_locks[tile].lock().expect("lock");

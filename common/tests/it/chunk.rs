@@ -54,7 +54,7 @@ fn channel_mut<'a>(image: &'a mut ChunkImage, name: &str) -> &'a mut AnyChannel<
 fn round_trip_is_exact() {
     for shard_bins in [BINS, 7, 1] {
         let bytes = encode_chunk(&histogram(), &info(), shard_bins).expect("encode");
-        let decoded = decode_chunk(&bytes, &info()).expect("decode").histogram;
+        let decoded = decode_chunk(&bytes, &info()).expect("decode");
         assert_eq!(decoded, histogram(), "shard size {shard_bins}");
     }
 }
