@@ -6,6 +6,8 @@ use crate::store::Store;
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 use lux_common::chunk::encode_chunk;
+use lux_common::histogram::TileHistogram;
+use lux_common::job::Unit;
 use lux_common::render::render_unit;
 use serde::Serialize;
 use std::path::PathBuf;
@@ -53,13 +55,29 @@ pub fn render_local(spec: &JobSpec, options: &LocalOptions) -> anyhow::Result<Lo
     bar.set_position(done_before as u64);
     let started = Instant::now();
     let mut paths = 0u64;
-    for unit in &missing {
-        let hist = render_unit(&job.job.scene, &job.job.settings, unit)?;
-        paths += unit.tile.pixel_count() as u64 * unit.samples.count;
-        let bytes = encode_chunk(&hist, &job.chunk_info(unit), job.shard_bins())?;
-        job.ingest(unit.index, &bytes)?;
-        bar.inc(1);
-    }
+    // Tracing (all cores) overlaps with encoding and merging the previous
+    // unit on a second thread, as a worker and a coordinator would; the
+    // channel holds one traced unit, so memory stays at about two tiles.
+    std::thread::scope(|scope| -> anyhow::Result<()> {
+        let (sender, receiver) = std::sync::mpsc::sync_channel::<(Unit, TileHistogram)>(1);
+        let ingester = scope.spawn(|| -> anyhow::Result<()> {
+            for (unit, hist) in receiver {
+                let bytes = encode_chunk(&hist, &job.chunk_info(&unit), job.shard_bins())?;
+                job.ingest(unit.index, &bytes)?;
+                bar.inc(1);
+            }
+            Ok(())
+        });
+        for unit in &missing {
+            let hist = render_unit(&job.job.scene, &job.job.settings, unit)?;
+            paths += unit.tile.pixel_count() as u64 * unit.samples.count;
+            if sender.send((*unit, hist)).is_err() {
+                break; // the ingester failed; its error is returned below
+            }
+        }
+        drop(sender);
+        ingester.join().map_err(|_| anyhow::anyhow!("the ingest thread panicked"))?
+    })?;
     let render_seconds = started.elapsed().as_secs_f64();
     bar.set_message("finalising");
     let finalize_started = Instant::now();

@@ -101,10 +101,12 @@ pub fn router(state: AppState, config: &ServerConfig) -> Router {
         .route("/v1/leases/{lease}/heartbeat", post(heartbeat))
         .route("/metrics", get(metrics))
         .route_layer(middleware::from_fn_with_state(state.clone(), require_token));
+    let max_body = config.max_body_bytes;
     Router::new()
         .route("/healthz", get(|| async { "ok\n" }))
         .merge(api)
-        .layer(DefaultBodyLimit::max(config.max_body_bytes))
+        .layer(DefaultBodyLimit::max(max_body))
+        .layer(middleware::from_fn(move |request: Request, next: Next| refuse_oversized(max_body, request, next)))
         .layer(tower_http::timeout::TimeoutLayer::with_status_code(StatusCode::REQUEST_TIMEOUT, config.request_timeout))
         .with_state(state)
 }
@@ -145,6 +147,20 @@ async fn require_token(State(state): State<AppState>, request: Request, next: Ne
         }
     }
     next.run(request).await
+}
+
+/// Answers 413 from the Content-Length alone, before reading the body (a
+/// body without one is cut off at the same limit by `DefaultBodyLimit`).
+async fn refuse_oversized(max_body: usize, request: Request, next: Next) -> Response {
+    let declared =
+        request.headers().get(header::CONTENT_LENGTH).and_then(|v| v.to_str().ok()).and_then(|v| v.parse::<u64>().ok());
+    match declared {
+        Some(len) if len > max_body as u64 => {
+            ApiError::PayloadTooLarge(format!("request body of {len} bytes is over the {max_body}-byte limit"))
+                .into_response()
+        }
+        _ => next.run(request).await,
+    }
 }
 
 async fn openapi() -> impl IntoResponse {

@@ -199,14 +199,34 @@ fn truncated_or_non_exr_body_is_422() {
     assert_eq!((a.status, error_text(&a)), (200, r#"{"status":"merged"}"#.to_string()));
 }
 
+/// A body over the limit is refused with 413 from its Content-Length,
+/// before any of it is read. (The request is written by hand and the body
+/// never sent: a client still writing a large body when the server answers
+/// and closes may see the connection reset instead of the answer.)
 #[test]
 fn oversized_body_is_413() {
+    use std::io::{Read, Write};
     let s = TestServer::start("http-oversized", ServerConfig { max_body_bytes: 1 << 20, ..ServerConfig::default() });
     let (job, _) = s.small_job(None);
-    let big = vec![0u8; 2 << 20];
     let before = snapshot_dir(&s.data);
-    let a = s.client(None).put_bytes(&format!("/v1/jobs/{job}/units/0"), &big).expect("send");
-    assert_eq!(a.status, 413);
+    let addr = s.base.trim_start_matches("http://");
+    let mut stream = std::net::TcpStream::connect(addr).expect("connect");
+    stream.set_read_timeout(Some(std::time::Duration::from_secs(10))).expect("timeout");
+    write!(
+        stream,
+        "PUT /v1/jobs/{job}/units/0 HTTP/1.1\r\nHost: {addr}\r\nContent-Type: application/octet-stream\r\nContent-Length: {}\r\n\r\n",
+        2 << 20
+    )
+    .expect("write");
+    let mut answer = Vec::new();
+    let mut buf = [0u8; 4096];
+    while !answer.windows(4).any(|w| w == b"\r\n\r\n") {
+        let n = stream.read(&mut buf).expect("read the answer");
+        assert!(n > 0, "connection closed without an answer");
+        answer.extend_from_slice(&buf[..n]);
+    }
+    let head = String::from_utf8_lossy(&answer);
+    assert!(head.starts_with("HTTP/1.1 413"), "{head}");
     assert_eq!(snapshot_dir(&s.data), before);
 }
 
