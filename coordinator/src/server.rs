@@ -455,6 +455,34 @@ mod tests {
         }
     }
 
+    /// Every route the router serves is in the OpenAPI document (the list
+    /// here mirrors `router`; axum offers no way to enumerate routes).
+    #[test]
+    fn openapi_documents_every_route() {
+        let doc: serde_json::Value = serde_json::from_str(OPENAPI).expect("openapi.json is JSON");
+        let paths = doc["paths"].as_object().expect("paths");
+        let routes = [
+            ("/healthz", "get"),
+            ("/metrics", "get"),
+            ("/v1/openapi.json", "get"),
+            ("/v1/jobs", "post"),
+            ("/v1/jobs", "get"),
+            ("/v1/jobs/{id}", "get"),
+            ("/v1/jobs/{id}/spec", "get"),
+            ("/v1/jobs/{id}/cancel", "post"),
+            ("/v1/jobs/{id}/preview.png", "get"),
+            ("/v1/jobs/{id}/outputs", "get"),
+            ("/v1/jobs/{id}/outputs/{path}", "get"),
+            ("/v1/jobs/{id}/units/{unit}", "put"),
+            ("/v1/leases", "post"),
+            ("/v1/leases/{lease}/heartbeat", "post"),
+        ];
+        for (path, method) in routes {
+            assert!(paths.get(path).and_then(|p| p.get(method)).is_some(), "{method} {path} is not documented");
+        }
+        assert_eq!(paths.values().map(|p| p.as_object().map_or(0, |m| m.len())).sum::<usize>(), routes.len());
+    }
+
     #[test]
     fn token_comparison() {
         assert!(constant_time_eq(b"secret", b"secret"));
