@@ -4,5 +4,6 @@
 mod chunk;
 mod determinism;
 mod estimators;
+mod extremes;
 mod physics;
 mod support;

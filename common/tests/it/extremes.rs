@@ -1,0 +1,148 @@
+//! Numerical stability where numbers get extreme (from issue 5; the rest of
+//! that issue — the accuracy benchmark, samplers, huge-sphere walls, sparse
+//! bins, extreme radiance through tone mapping — is not done yet).
+
+use crate::support::{full_frame, settings};
+use lux_common::SPEED_OF_LIGHT_M_PER_S as C;
+use lux_common::render::{render_unit, render_unit_steady};
+use lux_common::scene::SceneSpec;
+use lux_common::settings::{PulseShape, RenderSettingsSpec};
+
+/// A camera at the origin looking down −z at an emitter sphere of radius
+/// `radius` whose centre is `distance` away, framed by `vfov_deg`.
+fn sphere_far_away(distance: f64, radius: f64, vfov_deg: f64) -> lux_common::scene::Scene {
+    let json = format!(
+        r#"{{"camera": {{"look_from": [0, 0, 0], "look_at": [0, 0, -1], "up": [0, 1, 0], "vfov_deg": {vfov_deg}}},
+            "objects": [{{"shape": {{"type": "sphere", "center": [0, 0, -{distance}], "radius": {radius}}},
+                          "material": {{"type": "emitter", "radiance": [1, 1, 1]}}}}]}}"#
+    );
+    SceneSpec::parse(&json).expect("valid")
+}
+
+/// The centre pixel's first lit bin for a delta pulse.
+fn first_lit_bin(scene: &lux_common::scene::Scene, t0_ps: f64, dt_ps: f64, bins: u32) -> i64 {
+    let s = settings(RenderSettingsSpec {
+        width: 11,
+        height: 11,
+        spp: 16,
+        bins,
+        dt_ps,
+        t0_ps,
+        sigma_ps: 0.0,
+        ..Default::default()
+    });
+    let hist = render_unit(scene, &s, &full_frame(&s, 0, 16)).expect("render");
+    (0..bins).find(|&k| hist.get(5, 5, k, 0) > 0.0).expect("the centre pixel sees the emitter") as i64
+}
+
+/// A 10 km scene with 1 ps bins: the direct arrival lands in the bin of
+/// (d − r)/c. The window is placed so that arrival falls mid-bin (500.5 bins
+/// after t0); the centre pixel spans 1.6 µrad, so its depth varies by
+/// (1.6e-6 · 1e4 / 2)² / 2r ≈ 3e-5 m (0.1 ps) across it, well inside the half
+/// bin of margin: the first lit bin must be exactly 500, at five distances.
+/// In f32 the arrival time (33 µs) has a resolution of 3.6 ps and lands
+/// bins away (the test fails if `arrival_s` computes in f32).
+#[test]
+fn ten_kilometres_with_picosecond_bins() {
+    for k in 0..5 {
+        let (d, r) = (1.0e4 + 0.37 * k as f64, 1.0);
+        let scene = sphere_far_away(d, r, 0.001);
+        let arrival_ps = (d - r) / C * 1e12;
+        let first = first_lit_bin(&scene, arrival_ps - 500.5, 1.0, 1000);
+        assert_eq!(first, 500, "distance {d} m");
+    }
+}
+
+/// A millimetre scene with femtosecond bins: a 0.1 mm emitter 1 mm away,
+/// arrival placed mid-bin as above. The pixel's depth varies by under
+/// 1e-12 m (3e-21 s) and the ray spawn offset is 1e-9 m (3e-18 s), both far
+/// below half a 1 fs bin (0.15 µm of light).
+#[test]
+fn millimetres_with_femtosecond_bins() {
+    for k in 0..5 {
+        let (d, r) = (1.0e-3 + 3.7e-7 * k as f64, 1.0e-4);
+        let scene = sphere_far_away(d, r, 0.01);
+        let arrival_ps = (d - r) / C * 1e12;
+        let first = first_lit_bin(&scene, arrival_ps - 0.5005, 1e-3, 1000);
+        assert_eq!(first, 500, "distance {d} m");
+    }
+}
+
+/// Energy is conserved over bins for σ = 0, σ ≪ dt and σ ≫ dt: in a closed
+/// box (every path shorter than 46 ns) the sum over bins equals the steady
+/// render to 1e-6 relative (the issue's bound; f64 sums and the tabulated CDF
+/// actually agree to ~1e-12), and nothing is NaN.
+#[test]
+fn energy_is_conserved_for_delta_narrow_and_wide_pulses() {
+    let json = r#"{"camera": {"look_from": [0.5, 0.5, 0.95], "look_at": [0.5, 0.45, 0.0], "up": [0, 1, 0], "vfov_deg": 60},
+      "objects": [
+        {"shape": {"type": "quad", "corner": [0, 0, 0], "edge_u": [0, 0, 1], "edge_v": [1, 0, 0]}, "material": {"type": "lambertian", "albedo": [0.7, 0.7, 0.7]}},
+        {"shape": {"type": "quad", "corner": [0, 1, 0], "edge_u": [1, 0, 0], "edge_v": [0, 0, 1]}, "material": {"type": "lambertian", "albedo": [0.7, 0.7, 0.7]}},
+        {"shape": {"type": "quad", "corner": [0, 0, 0], "edge_u": [1, 0, 0], "edge_v": [0, 1, 0]}, "material": {"type": "lambertian", "albedo": [0.7, 0.7, 0.7]}},
+        {"shape": {"type": "quad", "corner": [0, 0, 1], "edge_u": [0, 1, 0], "edge_v": [1, 0, 0]}, "material": {"type": "lambertian", "albedo": [0.7, 0.7, 0.7]}},
+        {"shape": {"type": "quad", "corner": [0, 0, 0], "edge_u": [0, 1, 0], "edge_v": [0, 0, 1]}, "material": {"type": "lambertian", "albedo": [0.7, 0.3, 0.2]}},
+        {"shape": {"type": "quad", "corner": [1, 0, 0], "edge_u": [0, 0, 1], "edge_v": [0, 1, 0]}, "material": {"type": "lambertian", "albedo": [0.2, 0.5, 0.7]}},
+        {"shape": {"type": "sphere", "center": [0.5, 0.85, 0.4], "radius": 0.05}, "material": {"type": "emitter", "radiance": [20, 16, 10]}}
+      ]}"#;
+    let scene = SceneSpec::parse(json).expect("valid");
+    // (σ ps, dt ps, t0 ps, bins): the window always holds 0–60 ns plus ±8σ.
+    for (sigma_ps, dt_ps, t0_ps, bins) in
+        [(0.0, 100.0, 0.0, 600), (0.001, 100.0, 0.0, 600), (1000.0, 20.0, -10_000.0, 4000)]
+    {
+        let s = settings(RenderSettingsSpec {
+            width: 12,
+            height: 9,
+            spp: 4,
+            bins,
+            dt_ps,
+            t0_ps,
+            sigma_ps,
+            pulse: PulseShape::Gaussian,
+            ..Default::default()
+        });
+        let unit = full_frame(&s, 0, 4);
+        let hist = render_unit(&scene, &s, &unit).expect("render");
+        assert!(hist.data().iter().all(|v| v.is_finite()), "σ {sigma_ps} ps: a non-finite value");
+        let steady = render_unit_steady(&scene, &s, &unit).expect("render");
+        for (t, st) in hist.sum_over_bins().iter().zip(&steady) {
+            for c in 0..3 {
+                assert!((t[c] - st[c]).abs() <= 1e-6 * st[c], "σ {sigma_ps} ps: {} vs {}", t[c], st[c]);
+            }
+        }
+    }
+}
+
+/// 10^6 samples into one pixel's histogram: every camera ray hits a huge
+/// emitter wall head-on and contributes exactly its radiance 0.1 to one bin,
+/// so the mean must be 0.1 to 1e-5 relative. The f64 sums get it to ~1e-15;
+/// the same million additions in f32 drift by more than the tolerance, which
+/// the test also shows.
+#[test]
+fn a_million_samples_in_one_pixel() {
+    let json = r#"{"camera": {"look_from": [0, 0, 0], "look_at": [0, 0, -1], "up": [0, 1, 0], "vfov_deg": 1},
+        "objects": [{"shape": {"type": "quad", "corner": [-50, -50, -1], "edge_u": [100, 0, 0], "edge_v": [0, 100, 0]},
+                     "material": {"type": "emitter", "radiance": [0.1, 0.1, 0.1]}}]}"#;
+    let scene = SceneSpec::parse(json).expect("valid");
+    let spp = 1_000_000;
+    let s = settings(RenderSettingsSpec {
+        width: 1,
+        height: 1,
+        spp,
+        bins: 10,
+        dt_ps: 1000.0,
+        sigma_ps: 0.0,
+        ..Default::default()
+    });
+    let hist = render_unit(&scene, &s, &full_frame(&s, 0, spp)).expect("render");
+    let total: f64 = (0..10).map(|k| hist.get(0, 0, k, 0)).sum();
+    let mean = total / spp as f64;
+    assert!((mean - 0.1).abs() <= 1e-5 * 0.1, "mean {mean}");
+    let mut naive = 0.0f32;
+    for _ in 0..spp {
+        naive += 0.1f32;
+    }
+    assert!(
+        (naive as f64 / spp as f64 - 0.1).abs() > 1e-5 * 0.1,
+        "f32 summation would pass too: the bound tests nothing"
+    );
+}
