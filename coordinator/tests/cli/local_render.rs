@@ -105,3 +105,36 @@ fn killed_render_resumes_to_the_same_movie() {
     assert_eq!(read_volume(&out), read_volume(&reference));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Emitter radiance 1e30 and 1e-30 (issue 5, case 5): the movie has no
+/// infinities, is not flushed to zero, and the tone-mapped frames and steady
+/// image are visible (the exposure follows the volume).
+#[test]
+fn extreme_radiance_renders_visibly() {
+    let dir = temp_dir("extreme-radiance");
+    for radiance in ["1e30", "1e-30"] {
+        let scene = dir.join(format!("scene-{radiance}.json"));
+        let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../scenes/floor-and-light.json"))
+            .expect("example scene")
+            .replace("[50, 38, 18]", &format!("[{radiance}, {radiance}, {radiance}]"));
+        std::fs::write(&scene, text).expect("write scene");
+        let out = dir.join(format!("out-{radiance}"));
+        let status = lux().args(SMALL).arg("--scene").arg(&scene).arg("--out").arg(&out).status().expect("run lux");
+        assert!(status.success(), "radiance {radiance}");
+        let volume = read_volume(&out);
+        assert!(volume.iter().flatten().all(|v| v.is_finite()), "radiance {radiance}: non-finite values");
+        assert!(volume.iter().flatten().any(|&v| v > 0.0), "radiance {radiance}: flushed to zero");
+        let visible = |path: &std::path::Path| {
+            image::open(path).expect("png").to_rgb8().pixels().any(|p| p.0.iter().any(|&c| c > 32))
+        };
+        assert!(visible(&out.join("steady.png")), "radiance {radiance}: steady.png is black");
+        let brightest = (0..60)
+            .max_by(|a, b| volume[*a].iter().sum::<f32>().total_cmp(&volume[*b].iter().sum::<f32>()))
+            .expect("bins");
+        assert!(
+            visible(&out.join(format!("frames/frame_{brightest:04}.png"))),
+            "radiance {radiance}: frame {brightest} is black"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
