@@ -49,6 +49,8 @@ pub enum JobError {
     Batch { got: u64, spp: u64 },
     #[error("the job has {0} units; at most {MAX_UNITS} are allowed (use a larger tile or batch)")]
     TooManyUnits(u64),
+    #[error("settings.auto_window: no light can arrive inside the window (the earliest arrival is {earliest_ns} ns)")]
+    EmptyWindow { earliest_ns: f64 },
 }
 
 /// Most units one job may have (the plan is held in memory).
@@ -65,7 +67,14 @@ pub struct ValidJob {
 impl JobSpec {
     pub fn validate(&self) -> Result<ValidJob, JobError> {
         let scene = self.scene.validate()?;
-        let settings = self.settings.validate()?;
+        let mut settings = self.settings.validate()?;
+        if self.settings.auto_window {
+            let skip = scene.empty_leading_bins(&settings);
+            if skip >= settings.bins().count() {
+                return Err(JobError::EmptyWindow { earliest_ns: scene.earliest_arrival_s() * 1e9 });
+            }
+            settings = settings.without_leading_bins(skip);
+        }
         if self.tile == 0 || self.tile > 4096 {
             return Err(JobError::Tile(self.tile));
         }

@@ -59,7 +59,7 @@ pub enum Pulse {
 
 /// Half-width of the Gaussian window in σ: the mass beyond ±8σ is 1.2e-15,
 /// below f64 round-off of the in-window sum.
-const GAUSSIAN_WINDOW_SIGMAS: f64 = 8.0;
+pub const GAUSSIAN_WINDOW_SIGMAS: f64 = 8.0;
 
 impl Pulse {
     /// Calls `deposit(bin, weight)` for each bin that receives part of a unit

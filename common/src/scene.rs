@@ -280,6 +280,35 @@ impl Scene {
             || self.quads.iter().any(|(q, i)| *i != target && q.hit_distance(ray, 0.0, t_max_m).is_some())
     }
 
+    /// A lower bound on any path's arrival time: the straight distance from
+    /// the pinhole to the nearest emitter surface, over c (a path is never
+    /// shorter than that, and glass only lengthens it). Quads use the
+    /// distance to their plane, which is no larger than to the quad.
+    pub fn earliest_arrival_s(&self) -> f64 {
+        let eye = DVec3::from_array(self.spec.camera.look_from);
+        let nearest = self
+            .lights
+            .iter()
+            .map(|&i| match &self.objects[i as usize].shape {
+                Shape::Sphere(s) => ((eye - s.center).length() - s.radius).max(0.0),
+                Shape::Quad(q) => (eye - q.corner()).dot(q.normal()).abs(),
+            })
+            .fold(f64::INFINITY, f64::min);
+        nearest / crate::SPEED_OF_LIGHT_M_PER_S
+    }
+
+    /// How many leading bins of `settings` no light can reach.
+    pub fn empty_leading_bins(&self, settings: &crate::settings::RenderSettings) -> u32 {
+        let bins = settings.bins();
+        let first = self.earliest_arrival_s() + settings.pulse_lead_s();
+        if !first.is_finite() {
+            return bins.count(); // no emitter: every bin is dark
+        }
+        let k = ((first - bins.t0_s()) / bins.dt_s()).floor();
+        // One bin of margin for rounding at the edge.
+        (k - 1.0).clamp(0.0, bins.count() as f64) as u32
+    }
+
     /// The seed's gilded room (DESIGN.md section 3), exactly.
     pub fn gilded_room() -> Scene {
         gilded_room_spec().validate().expect("the built-in scene is valid")

@@ -43,6 +43,12 @@ pub struct RenderSettingsSpec {
     /// Maximum path segments from the camera (max_depth − 1 bounces).
     pub max_depth: u32,
     pub seed: u64,
+    /// Drop the leading bins no light can reach: bin 0 moves to the first bin
+    /// that the earliest possible arrival (camera to nearest emitter, minus
+    /// the pulse's lead) can touch, keeping the window's end. Needs the scene,
+    /// so it is applied by [`crate::job::JobSpec::validate`].
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub auto_window: bool,
 }
 
 impl Default for RenderSettingsSpec {
@@ -59,6 +65,7 @@ impl Default for RenderSettingsSpec {
             estimator: Estimator::Nee,
             max_depth: 8,
             seed: 1,
+            auto_window: false,
         }
     }
 }
@@ -132,6 +139,27 @@ impl RenderSettingsSpec {
 }
 
 impl RenderSettings {
+    /// The settings with the first `skip` bins dropped (t0 moves later by
+    /// `skip` bins, the window's end stays). `skip` must leave one bin.
+    pub fn without_leading_bins(&self, skip: u32) -> RenderSettings {
+        assert!(skip < self.bins.count(), "at least one bin must remain");
+        let mut spec = self.spec.clone();
+        spec.t0_ps += skip as f64 * spec.dt_ps;
+        spec.bins -= skip;
+        spec.auto_window = false;
+        spec.validate().expect("a narrower window of valid settings is valid")
+    }
+
+    /// Earliest delay, relative to a path's arrival, at which the pulse
+    /// deposits anything (≤ 0): the left edge of `Pulse::spread`'s window.
+    pub fn pulse_lead_s(&self) -> f64 {
+        match self.pulse {
+            Pulse::Delta => 0.0,
+            Pulse::Gaussian { sigma_s } => -crate::pulse::GAUSSIAN_WINDOW_SIGMAS * sigma_s,
+            Pulse::Box { width_s } => -0.5 * width_s,
+        }
+    }
+
     pub fn spec(&self) -> &RenderSettingsSpec {
         &self.spec
     }

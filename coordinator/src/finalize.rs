@@ -172,6 +172,9 @@ pub fn write_render_record(
         "job_id": store.job.id,
         "spec": store.job.spec,
         "shard_bins": store.shard_bins(),
+        // The settings rendered (after an auto window): bin k covers
+        // [t0 + k·dt, t0 + (k+1)·dt).
+        "effective_settings": store.job.settings.spec(),
         "counts": {
             "units": units,
             "camera_paths": store.job.settings.width() as u64 * store.job.settings.height() as u64 * store.job.settings.spp(),

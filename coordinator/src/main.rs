@@ -163,6 +163,10 @@ struct JobArgs {
     /// Seed of the sample streams.
     #[arg(long, env = "LUX_SEED", default_value_t = 1)]
     seed: u64,
+    /// Drop the leading bins no light can reach (bin 0 moves to the earliest
+    /// possible arrival; the window's end stays).
+    #[arg(long = "auto-window", env = "LUX_AUTO_WINDOW")]
+    auto_window: bool,
 }
 
 #[derive(Debug, Clone, Args)]
@@ -232,6 +236,7 @@ impl JobArgs {
             },
             max_depth: self.max_depth,
             seed: self.seed,
+            auto_window: self.auto_window,
         };
         let spec = JobSpec { scene, settings, tile: self.tile, batch_spp: self.batch_spp };
         spec.validate().map_err(|e| anyhow::anyhow!("invalid job: {e}"))?;

@@ -215,3 +215,40 @@ fn huge_sphere_floors_agree_with_a_quad_floor() {
         assert!((ratio - 1.0).abs() < 1.0 / radius + 1e-6, "R = {radius} m: sphere/quad energy {ratio}");
     }
 }
+
+/// Case 8: bins no light can reach are not traced or stored. On the default
+/// scene the earliest arrival is 1.13277 m / c = 3.7785 ns and the Gaussian's
+/// window reaches 8σ = 400 ps before it, so bins 0–83 of 40 ps are dark (one
+/// bin of margin kept): `auto_window` drops those 83 bins (41.5 % of the
+/// default 200, and of the store and the outputs with them) and changes no
+/// other bin's value beyond the normal CDF table's precision: moved bin
+/// edges round differently, so each weight (a difference of two table
+/// values, each within 1e-11 of Φ) may differ by 2e-11, and a bin by 2e-11
+/// times the pixel's summed radiance; the bound used is 1e-10 of that sum.
+#[test]
+fn auto_window_drops_only_dark_bins() {
+    use lux_common::job::JobSpec;
+    let mut spec = JobSpec::default();
+    spec.settings.width = 40;
+    spec.settings.height = 30;
+    spec.settings.spp = 2;
+    let full = spec.validate().expect("valid");
+    spec.settings.auto_window = true;
+    let auto = spec.validate().expect("valid");
+    let skip = full.settings.bins().count() - auto.settings.bins().count();
+    assert_eq!(skip, 83);
+    assert!((auto.settings.bins().t0_s() - 83.0 * 40e-12).abs() < 1e-21);
+    let unit = full_frame(&full.settings, 0, 2);
+    let a = render_unit(&full.scene, &full.settings, &unit).expect("render");
+    let b = render_unit(&auto.scene, &auto.settings, &unit).expect("render");
+    for y in 0..30 {
+        for x in 0..40 {
+            let (pa, pb) = (a.pixel(x, y), b.pixel(x, y));
+            assert!(pa[..skip as usize * 3].iter().all(|&v| v == 0.0), "light in a dropped bin at ({x},{y})");
+            let total: f64 = pa.iter().sum();
+            for (va, vb) in pa[skip as usize * 3..].iter().zip(pb) {
+                assert!((va - vb).abs() <= 1e-10 * total, "({x},{y}): {va} vs {vb}");
+            }
+        }
+    }
+}
