@@ -341,10 +341,12 @@ impl JobStore {
         if self.is_cancelled() {
             return Err(StoreError::Cancelled(self.job.id.clone()));
         }
+        // Validate before anything else, duplicates included: a bad body is
+        // an error even for a unit that is already merged.
+        let decoded = decode_chunk(bytes, &self.chunk_info(&unit))?;
         if self.is_done(unit_index) {
             return Ok(Ingest::Duplicate);
         }
-        let decoded = decode_chunk(bytes, &self.chunk_info(&unit))?;
         let tiles = self.job.tile_count() as usize;
         let tile = unit_index as usize % tiles;
         let _guard = self.tile_locks[tile].lock().expect("lock");

@@ -197,6 +197,10 @@ fn truncated_or_non_exr_body_is_422() {
     // The good chunk is then accepted, once.
     let a = s.client(None).put_bytes(&format!("/v1/jobs/{job}/units/0"), &good).expect("send");
     assert_eq!((a.status, error_text(&a)), (200, r#"{"status":"merged"}"#.to_string()));
+    // Garbage for the now-merged unit is still an error, not a "duplicate".
+    rejected(&s, 422, "OpenEXR", || {
+        s.client(None).put_bytes(&format!("/v1/jobs/{job}/units/0"), b"garbage").expect("send")
+    });
 }
 
 /// A body over the limit is refused with 413 from its Content-Length,
