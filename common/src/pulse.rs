@@ -59,9 +59,19 @@ pub enum Pulse {
 
 /// Half-width of the Gaussian window in σ: the mass beyond ±8σ is 1.2e-15,
 /// below f64 round-off of the in-window sum.
-pub const GAUSSIAN_WINDOW_SIGMAS: f64 = 8.0;
+const GAUSSIAN_WINDOW_SIGMAS: f64 = 8.0;
 
 impl Pulse {
+    /// Earliest delay, relative to a path's arrival, at which `spread`
+    /// deposits anything (≤ 0): the left edge of its window.
+    pub fn lead_s(&self) -> f64 {
+        match *self {
+            Pulse::Delta => 0.0,
+            Pulse::Gaussian { sigma_s } => -GAUSSIAN_WINDOW_SIGMAS * sigma_s,
+            Pulse::Box { width_s } => -0.5 * width_s,
+        }
+    }
+
     /// Calls `deposit(bin, weight)` for each bin that receives part of a unit
     /// of energy arriving (pulse centre) at `arrival_s`. Weights are ≥ 0, in
     /// increasing bin order, and sum to the pulse mass inside the window.

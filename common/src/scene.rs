@@ -300,7 +300,7 @@ impl Scene {
     /// How many leading bins of `settings` no light can reach.
     pub fn empty_leading_bins(&self, settings: &crate::settings::RenderSettings) -> u32 {
         let bins = settings.bins();
-        let first = self.earliest_arrival_s() + settings.pulse_lead_s();
+        let first = self.earliest_arrival_s() + settings.pulse().lead_s();
         if !first.is_finite() {
             return bins.count(); // no emitter: every bin is dark
         }

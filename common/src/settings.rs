@@ -150,16 +150,6 @@ impl RenderSettings {
         spec.validate().expect("a narrower window of valid settings is valid")
     }
 
-    /// Earliest delay, relative to a path's arrival, at which the pulse
-    /// deposits anything (≤ 0): the left edge of `Pulse::spread`'s window.
-    pub fn pulse_lead_s(&self) -> f64 {
-        match self.pulse {
-            Pulse::Delta => 0.0,
-            Pulse::Gaussian { sigma_s } => -crate::pulse::GAUSSIAN_WINDOW_SIGMAS * sigma_s,
-            Pulse::Box { width_s } => -0.5 * width_s,
-        }
-    }
-
     pub fn spec(&self) -> &RenderSettingsSpec {
         &self.spec
     }

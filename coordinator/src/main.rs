@@ -11,6 +11,7 @@ use lux_coordinator::local::{LocalOptions, render_local};
 use lux_coordinator::registry::Registry;
 use lux_coordinator::server::{AppState, ServerConfig, run};
 use lux_coordinator::store::Store;
+use lux_worker::cli::{WorkerArgs, run_worker};
 use lux_worker::client::{Answer, Client, error_text};
 use std::path::PathBuf;
 
@@ -104,18 +105,6 @@ struct ServeArgs {
     /// Memory budget of one full-frame time-bin shard, MiB (fixed per job at creation).
     #[arg(long = "shard-mib", env = "LUX_SHARD_MIB", default_value_t = 256)]
     shard_mib: u64,
-}
-
-#[derive(Debug, Clone, Args)]
-struct WorkerArgs {
-    #[command(flatten)]
-    client: ClientArgs,
-    /// Tracing threads (default: all cores).
-    #[arg(long, env = "LUX_THREADS")]
-    threads: Option<usize>,
-    /// Name reported to the coordinator.
-    #[arg(long, env = "LUX_WORKER_NAME")]
-    name: Option<String>,
 }
 
 /// What to render. Every flag can also be set by the environment variable named in brackets.
@@ -274,7 +263,7 @@ fn main() -> anyhow::Result<()> {
             println!("{}", status["phase"].as_str().unwrap_or_default());
             Ok(())
         }
-        Some(Command::Worker(args)) => worker(&args),
+        Some(Command::Worker(args)) => run_worker(&args),
     }
 }
 
@@ -368,26 +357,6 @@ fn fetch(job: &str, client: &ClientArgs, out: &std::path::Path) -> anyhow::Resul
         lux_coordinator::store::atomic_write(&out.join(f), &answer.body)?;
     }
     eprintln!("fetched {} files into {}", files.len(), out.display());
-    Ok(())
-}
-
-fn worker(args: &WorkerArgs) -> anyhow::Result<()> {
-    if let Some(n) = args.threads {
-        rayon::ThreadPoolBuilder::new().num_threads(n).build_global().context("starting the thread pool")?;
-    }
-    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    lux_worker::install_signal_handlers(&stop)?;
-    let config = lux_worker::WorkerConfig {
-        coordinator: args.client.coordinator.clone(),
-        token: args.client.token.clone(),
-        name: args.name.clone().unwrap_or_else(lux_worker::default_name),
-        max_backoff: std::time::Duration::from_secs(2),
-    };
-    let stats = lux_worker::run(&config, &stop)?;
-    eprintln!(
-        "worker stopped: {} units uploaded ({} duplicates, {} rejected)",
-        stats.units_uploaded, stats.duplicates, stats.rejected
-    );
     Ok(())
 }
 

@@ -2,7 +2,7 @@
 //! and 7; case 5, extreme radiance through the outputs, is a `lux` test in
 //! the coordinator crate).
 
-use crate::support::{full_frame, settings};
+use crate::support::{closed_box, full_frame, settings};
 use lux_common::SPEED_OF_LIGHT_M_PER_S as C;
 use lux_common::render::{render_unit, render_unit_steady};
 use lux_common::scene::SceneSpec;
@@ -69,22 +69,12 @@ fn millimetres_with_femtosecond_bins() {
 }
 
 /// Energy is conserved over bins for σ = 0, σ ≪ dt and σ ≫ dt: in a closed
-/// box (every path shorter than 46 ns) the sum over bins equals the steady
+/// box (`support::closed_box`: every path shorter than 46 ns) the sum over bins equals the steady
 /// render to 1e-6 relative (the issue's bound; f64 sums and the tabulated CDF
 /// actually agree to ~1e-12), and nothing is NaN.
 #[test]
 fn energy_is_conserved_for_delta_narrow_and_wide_pulses() {
-    let json = r#"{"camera": {"look_from": [0.5, 0.5, 0.95], "look_at": [0.5, 0.45, 0.0], "up": [0, 1, 0], "vfov_deg": 60},
-      "objects": [
-        {"shape": {"type": "quad", "corner": [0, 0, 0], "edge_u": [0, 0, 1], "edge_v": [1, 0, 0]}, "material": {"type": "lambertian", "albedo": [0.7, 0.7, 0.7]}},
-        {"shape": {"type": "quad", "corner": [0, 1, 0], "edge_u": [1, 0, 0], "edge_v": [0, 0, 1]}, "material": {"type": "lambertian", "albedo": [0.7, 0.7, 0.7]}},
-        {"shape": {"type": "quad", "corner": [0, 0, 0], "edge_u": [1, 0, 0], "edge_v": [0, 1, 0]}, "material": {"type": "lambertian", "albedo": [0.7, 0.7, 0.7]}},
-        {"shape": {"type": "quad", "corner": [0, 0, 1], "edge_u": [0, 1, 0], "edge_v": [1, 0, 0]}, "material": {"type": "lambertian", "albedo": [0.7, 0.7, 0.7]}},
-        {"shape": {"type": "quad", "corner": [0, 0, 0], "edge_u": [0, 1, 0], "edge_v": [0, 0, 1]}, "material": {"type": "lambertian", "albedo": [0.7, 0.3, 0.2]}},
-        {"shape": {"type": "quad", "corner": [1, 0, 0], "edge_u": [0, 0, 1], "edge_v": [0, 1, 0]}, "material": {"type": "lambertian", "albedo": [0.2, 0.5, 0.7]}},
-        {"shape": {"type": "sphere", "center": [0.5, 0.85, 0.4], "radius": 0.05}, "material": {"type": "emitter", "radiance": [20, 16, 10]}}
-      ]}"#;
-    let scene = SceneSpec::parse(json).expect("valid");
+    let scene = closed_box();
     // (σ ps, dt ps, t0 ps, bins): the window always holds 0–60 ns plus ±8σ.
     for (sigma_ps, dt_ps, t0_ps, bins) in
         [(0.0, 100.0, 0.0, 600), (0.001, 100.0, 0.0, 600), (1000.0, 20.0, -10_000.0, 4000)]

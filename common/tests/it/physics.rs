@@ -1,6 +1,6 @@
 //! Physics against geometry and closed forms (DESIGN.md section 7, invariant 1).
 
-use crate::support::{full_frame, mean_and_error, settings};
+use crate::support::{closed_box, full_frame, mean_and_error, settings};
 use glam::DVec3;
 use lux_common::SPEED_OF_LIGHT_M_PER_S as C;
 use lux_common::integrator::Estimator;
@@ -81,34 +81,6 @@ fn energy_curve_matches_independent_renderer() {
     assert_eq!(peak_bin, 95);
     let crossing = energy.iter().position(|&e| e >= 0.01 * peak).expect("crossing");
     assert_eq!(crossing, 91);
-}
-
-/// A closed 1 m box of quads with a small sphere light inside: every path of
-/// at most 8 segments is shorter than 8·√3 m = 13.9 m (46 ns), so a 60 ns
-/// window holds every arrival and nothing is lost off its ends.
-fn closed_box() -> Scene {
-    let wall = |corner: [f64; 3], u: [f64; 3], v: [f64; 3], albedo: [f64; 3]| {
-        format!(
-            r#"{{"shape": {{"type": "quad", "corner": {corner:?}, "edge_u": {u:?}, "edge_v": {v:?}}}, "material": {{"type": "lambertian", "albedo": {albedo:?}}}}}"#
-        )
-    };
-    let grey = [0.7, 0.7, 0.7];
-    let objects = [
-        wall([0.0, 0.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0], grey),             // floor, faces +y
-        wall([0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0], grey),             // ceiling, faces −y
-        wall([0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], grey),             // back, faces +z
-        wall([0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0], grey),             // front, faces −z
-        wall([0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.8, 0.3, 0.2]), // left, faces +x
-        wall([1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [0.2, 0.5, 0.8]), // right, faces −x
-        r#"{"shape": {"type": "sphere", "center": [0.5, 0.85, 0.4], "radius": 0.05}, "material": {"type": "emitter", "radiance": [20, 16, 10]}}"#.to_string(),
-        r#"{"shape": {"type": "sphere", "center": [0.35, 0.2, 0.35], "radius": 0.2}, "material": {"type": "metal", "albedo": [0.9, 0.8, 0.5], "fuzz": 0.1}}"#.to_string(),
-        r#"{"shape": {"type": "sphere", "center": [0.72, 0.15, 0.5], "radius": 0.15}, "material": {"type": "dielectric", "ior": 1.5}}"#.to_string(),
-    ];
-    let json = format!(
-        r#"{{"camera": {{"look_from": [0.5, 0.5, 0.95], "look_at": [0.5, 0.45, 0.0], "up": [0, 1, 0], "vfov_deg": 60}}, "objects": [{}]}}"#,
-        objects.join(",")
-    );
-    SceneSpec::parse(&json).expect("closed box is valid")
 }
 
 /// Issue 2, check 2: the sum over bins of a transient render equals the

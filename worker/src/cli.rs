@@ -1,0 +1,54 @@
+//! The worker's command line, shared by `lux-worker` and `lux worker` so both take the same flags.
+
+use crate::{WorkerConfig, default_name, install_signal_handlers, run};
+use anyhow::Context;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
+
+/// Worker flags. Every flag can also be set by the environment variable named in brackets.
+#[derive(Debug, Clone, clap::Args)]
+pub struct WorkerArgs {
+    /// Coordinator base URL.
+    #[arg(long, env = "LUX_COORDINATOR", default_value = "http://127.0.0.1:7878")]
+    pub coordinator: String,
+    /// Bearer token (required by coordinators not on loopback).
+    #[arg(long, env = "LUX_TOKEN", hide_env_values = true)]
+    pub token: Option<String>,
+    /// Tracing threads (default: all cores).
+    #[arg(long, env = "LUX_THREADS")]
+    pub threads: Option<usize>,
+    /// Name reported to the coordinator (default: host name and process id).
+    #[arg(long, env = "LUX_WORKER_NAME")]
+    pub name: Option<String>,
+    /// Longest pause between polls, seconds.
+    #[arg(long = "max-backoff-s", env = "LUX_MAX_BACKOFF_S", default_value_t = 2.0)]
+    pub max_backoff_s: f64,
+}
+
+/// Starts the thread pool and signal handlers, then runs until SIGTERM/SIGINT.
+pub fn run_worker(args: &WorkerArgs) -> anyhow::Result<()> {
+    if let Some(n) = args.threads {
+        rayon::ThreadPoolBuilder::new().num_threads(n).build_global().context("starting the thread pool")?;
+    }
+    let stop = Arc::new(AtomicBool::new(false));
+    install_signal_handlers(&stop).context("installing signal handlers")?;
+    let config = WorkerConfig {
+        coordinator: args.coordinator.clone(),
+        token: args.token.clone().filter(|t| !t.is_empty()),
+        name: args.name.clone().unwrap_or_else(default_name),
+        max_backoff: Duration::from_secs_f64(args.max_backoff_s.clamp(0.01, 60.0)),
+    };
+    let stats = run(&config, &stop)?;
+    tracing::info!(
+        uploaded = stats.units_uploaded,
+        duplicates = stats.duplicates,
+        rejected = stats.rejected,
+        "worker stopped"
+    );
+    eprintln!(
+        "worker stopped: {} units uploaded ({} duplicates, {} rejected)",
+        stats.units_uploaded, stats.duplicates, stats.rejected
+    );
+    Ok(())
+}
