@@ -11,7 +11,7 @@ use lux_coordinator::local::{LocalOptions, render_local};
 use lux_coordinator::registry::Registry;
 use lux_coordinator::server::{AppState, ServerConfig, run};
 use lux_coordinator::store::Store;
-use lux_worker::cli::{WorkerArgs, run_worker};
+use lux_worker::cli::{WorkerArgs, resolve_token, run_worker};
 use lux_worker::client::{Answer, Client, error_text};
 use std::path::PathBuf;
 
@@ -70,6 +70,11 @@ enum Command {
     },
     /// Run a render worker (the same loop as `lux-worker`).
     Worker(WorkerArgs),
+    /// Exit 0 if the coordinator answers /healthz, 1 otherwise (a container health check).
+    Health {
+        #[command(flatten)]
+        client: ClientArgs,
+    },
 }
 
 #[derive(Debug, Clone, Args)]
@@ -78,8 +83,11 @@ struct ClientArgs {
     #[arg(long, env = "LUX_COORDINATOR", default_value = "http://127.0.0.1:7878")]
     coordinator: String,
     /// Bearer token.
-    #[arg(long, env = "LUX_TOKEN", hide_env_values = true)]
+    #[arg(long, env = "LUX_TOKEN", hide_env_values = true, conflicts_with = "token_file")]
     token: Option<String>,
+    /// Read the bearer token from this file (a Docker or Kubernetes secret).
+    #[arg(long = "token-file", env = "LUX_TOKEN_FILE")]
+    token_file: Option<PathBuf>,
 }
 
 #[derive(Debug, Clone, Args)]
@@ -91,8 +99,11 @@ struct ServeArgs {
     #[arg(long, env = "LUX_DATA", default_value = "lux-data")]
     data: PathBuf,
     /// Bearer token clients and workers must present; required unless listening on loopback.
-    #[arg(long, env = "LUX_TOKEN", hide_env_values = true)]
+    #[arg(long, env = "LUX_TOKEN", hide_env_values = true, conflicts_with = "token_file")]
     token: Option<String>,
+    /// Read the bearer token from this file (a Docker or Kubernetes secret).
+    #[arg(long = "token-file", env = "LUX_TOKEN_FILE")]
+    token_file: Option<PathBuf>,
     /// Seconds a lease lives without a heartbeat.
     #[arg(long = "lease-ttl-s", env = "LUX_LEASE_TTL_S", default_value_t = 30.0)]
     lease_ttl_s: f64,
@@ -237,6 +248,8 @@ fn main() -> anyhow::Result<()> {
     tracing_subscriber::fmt()
         .with_env_filter(tracing_subscriber::EnvFilter::try_from_env("LUX_LOG").unwrap_or_else(|_| "warn".into()))
         .with_writer(std::io::stderr)
+        // Colour only for a person at a terminal: container logs and files get plain text.
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
     let cli = Cli::parse();
     match cli.command {
@@ -245,13 +258,13 @@ fn main() -> anyhow::Result<()> {
         Some(Command::Serve(args)) => serve(&args),
         Some(Command::Submit { job, client }) => {
             let spec = job.to_spec()?;
-            let answer = connect(&client).post_json("/v1/jobs", &spec).context("submitting the job")?;
+            let answer = connect(&client)?.post_json("/v1/jobs", &spec).context("submitting the job")?;
             let status: serde_json::Value = expect_ok(&answer)?;
             println!("{}", status["id"].as_str().unwrap_or_default());
             Ok(())
         }
         Some(Command::Status { job, client }) => {
-            let status: serde_json::Value = expect_ok(&connect(&client).get(&format!("/v1/jobs/{job}"))?)?;
+            let status: serde_json::Value = expect_ok(&connect(&client)?.get(&format!("/v1/jobs/{job}"))?)?;
             println!("{}", serde_json::to_string_pretty(&status)?);
             Ok(())
         }
@@ -259,16 +272,23 @@ fn main() -> anyhow::Result<()> {
         Some(Command::Fetch { job, client, out }) => fetch(&job, &client, &out),
         Some(Command::Cancel { job, client }) => {
             let status: serde_json::Value =
-                expect_ok(&connect(&client).post_json(&format!("/v1/jobs/{job}/cancel"), &serde_json::json!({}))?)?;
+                expect_ok(&connect(&client)?.post_json(&format!("/v1/jobs/{job}/cancel"), &serde_json::json!({}))?)?;
             println!("{}", status["phase"].as_str().unwrap_or_default());
             Ok(())
         }
         Some(Command::Worker(args)) => run_worker(&args),
+        Some(Command::Health { client }) => {
+            let answer = connect(&client)?.get("/healthz").context("asking the coordinator for /healthz")?;
+            if answer.status != 200 {
+                anyhow::bail!("/healthz answered {}: {}", answer.status, error_text(&answer));
+            }
+            Ok(())
+        }
     }
 }
 
-fn connect(args: &ClientArgs) -> Client {
-    Client::new(&args.coordinator, args.token.clone())
+fn connect(args: &ClientArgs) -> anyhow::Result<Client> {
+    Ok(Client::new(&args.coordinator, resolve_token(args.token.as_deref(), args.token_file.as_deref())?))
 }
 
 /// The JSON of a 2xx answer, or an error carrying the coordinator's message.
@@ -283,8 +303,12 @@ fn expect_ok<T: serde::de::DeserializeOwned>(answer: &Answer) -> anyhow::Result<
 fn serve(args: &ServeArgs) -> anyhow::Result<()> {
     let addr: std::net::SocketAddr =
         args.listen.parse().with_context(|| format!("--listen {:?} is not host:port", args.listen))?;
-    if !addr.ip().is_loopback() && args.token.as_deref().is_none_or(str::is_empty) {
-        anyhow::bail!("refusing to listen on {addr} without a token: set --token or LUX_TOKEN (required off loopback)");
+    let token = resolve_token(args.token.as_deref(), args.token_file.as_deref())?;
+    if !addr.ip().is_loopback() && token.is_none() {
+        anyhow::bail!(
+            "refusing to listen on {addr} without a token: set --token, --token-file, LUX_TOKEN or LUX_TOKEN_FILE \
+             (required off loopback)"
+        );
     }
     if !(args.lease_ttl_s.is_finite() && args.lease_ttl_s > 0.0) {
         anyhow::bail!("--lease-ttl-s must be a positive number of seconds, got {}", args.lease_ttl_s);
@@ -293,7 +317,7 @@ fn serve(args: &ServeArgs) -> anyhow::Result<()> {
         .with_context(|| format!("opening the data directory {}", args.data.display()))?;
     let registry = Registry::open(store).context("loading jobs from the data directory")?;
     let config = ServerConfig {
-        token: args.token.clone().filter(|t| !t.is_empty()),
+        token,
         lease_ttl: std::time::Duration::from_secs_f64(args.lease_ttl_s),
         max_body_bytes: args.max_body_mib << 20,
         exr_precision: if args.exr_half { ExrPrecision::Half } else { ExrPrecision::Float },
@@ -322,7 +346,7 @@ async fn shutdown_signal() {
 }
 
 fn wait(job: &str, client: &ClientArgs, timeout_s: Option<f64>) -> anyhow::Result<()> {
-    let c = connect(client);
+    let c = connect(client)?;
     let started = std::time::Instant::now();
     let mut last = String::new();
     loop {
@@ -346,7 +370,7 @@ fn wait(job: &str, client: &ClientArgs, timeout_s: Option<f64>) -> anyhow::Resul
 }
 
 fn fetch(job: &str, client: &ClientArgs, out: &std::path::Path) -> anyhow::Result<()> {
-    let c = connect(client);
+    let c = connect(client)?;
     let list: serde_json::Value = expect_ok(&c.get(&format!("/v1/jobs/{job}/outputs"))?)?;
     let files: Vec<String> = serde_json::from_value(list["files"].clone()).context("output list")?;
     for f in &files {

@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# Builds static binaries of `lux` and `lux-worker` and the images
+# lux-coordinator:TAG and lux-worker:TAG FROM scratch (no registry needed).
+#
+#   deploy/build-images.sh [TAG]        (default TAG: the crate version)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+target=x86_64-unknown-linux-gnu
+tag=${1:-$(sed -n 's/^version = "\(.*\)"/\1/p' Cargo.toml | head -1)}
+
+echo "== static binaries ($target, crt-static)"
+# --target keeps these flags off build scripts and proc macros, which must stay dynamic.
+RUSTFLAGS="-C target-feature=+crt-static" cargo build --release --locked --target "$target" \
+  -p lux-coordinator --bin lux -p lux-worker --bin lux-worker
+
+bin=target/$target/release
+for b in lux lux-worker; do
+  if ! file_out=$(file -b "$bin/$b" 2>/dev/null); then file_out="(file(1) not installed)"; fi
+  echo "$b: $file_out"
+  if ldd "$bin/$b" > /dev/null 2>&1 && ! ldd "$bin/$b" 2>&1 | grep -q "statically linked"; then
+    echo "$b is dynamically linked; a FROM scratch image cannot run it" >&2
+    exit 1
+  fi
+done
+
+echo "== images lux-coordinator:$tag, lux-worker:$tag"
+context=$(mktemp -d)
+trap 'rm -rf "$context"' EXIT
+cp "$bin/lux" "$bin/lux-worker" deploy/Dockerfile "$context/"
+mkdir "$context/data"
+# The engine here has no buildx; the classic builder handles FROM scratch and --target.
+export DOCKER_BUILDKIT=0
+docker build --quiet --target coordinator -t "lux-coordinator:$tag" -t lux-coordinator:latest "$context"
+docker build --quiet --target worker -t "lux-worker:$tag" -t lux-worker:latest "$context"
+docker image ls --format '{{.Repository}}:{{.Tag}} {{.Size}}' | grep -E '^lux-(coordinator|worker):' | sort
