@@ -14,6 +14,8 @@ pub enum ApiError {
     Conflict(String),
     Unprocessable(String),
     PayloadTooLarge(String),
+    /// 507: the data disk is full (the message says so; no paths or details).
+    InsufficientStorage(String),
     Internal(String),
 }
 
@@ -26,6 +28,7 @@ impl IntoResponse for ApiError {
             ApiError::Conflict(m) => (StatusCode::CONFLICT, m),
             ApiError::Unprocessable(m) => (StatusCode::UNPROCESSABLE_ENTITY, m),
             ApiError::PayloadTooLarge(m) => (StatusCode::PAYLOAD_TOO_LARGE, m),
+            ApiError::InsufficientStorage(m) => (StatusCode::INSUFFICIENT_STORAGE, m),
             ApiError::Internal(detail) => {
                 tracing::error!(error = %detail, "internal error");
                 (StatusCode::INTERNAL_SERVER_ERROR, "internal error; the coordinator's log has the details".to_string())
@@ -41,6 +44,12 @@ impl From<StoreError> for ApiError {
             StoreError::InvalidJob(_) | StoreError::Chunk(_) => ApiError::Unprocessable(e.to_string()),
             StoreError::UnknownJob(_) | StoreError::UnknownUnit { .. } => ApiError::NotFound(e.to_string()),
             StoreError::Cancelled(_) => ApiError::Conflict(e.to_string()),
+            ref other if other.is_disk_full() => {
+                tracing::error!(error = %other, "data disk full");
+                ApiError::InsufficientStorage(
+                    "the coordinator's data disk is full; retry once space is freed".to_string(),
+                )
+            }
             other => ApiError::Internal(other.to_string()),
         }
     }

@@ -1,6 +1,8 @@
-//! Worker leases: who is tracing which unit, until when. Pure bookkeeping; the caller passes the time.
+//! Worker leases: who is tracing which unit, until when; and which workers a job no longer trusts.
+//! Pure bookkeeping; the caller passes the time.
 
 use lux_common::job::Unit;
+use serde::Serialize;
 use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
@@ -13,27 +15,57 @@ pub struct Lease {
     pub expires: Instant,
 }
 
+/// A worker a job stopped leasing to, and why (`GET /v1/jobs/{id}` lists them).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct BlockedWorker {
+    pub worker: String,
+    /// Rejected uploads of this worker for this job.
+    pub failures: u32,
+    /// The last rejection's message.
+    pub reason: String,
+}
+
+#[derive(Debug, Default)]
+struct Failures {
+    count: u32,
+    last_reason: String,
+}
+
 /// The live leases. A unit is leased to at most one worker at a time; a
 /// lease not renewed within its ttl expires and the unit can be leased again.
+/// A worker whose uploads for a job are rejected `max_failures` times is
+/// blocked for that job: it gets no more of its units.
 #[derive(Debug)]
 pub struct LeaseTable {
     ttl: Duration,
+    max_failures: u32,
     prefix: String,
     next: u64,
     leases: HashMap<String, Lease>,
-    by_unit: HashMap<(String, u32), String>,
+    /// job → unit → lease id.
+    by_unit: HashMap<String, HashMap<u32, String>>,
+    /// job → worker → rejected uploads.
+    failures: HashMap<String, HashMap<String, Failures>>,
     expired_total: u64,
 }
 
 impl LeaseTable {
     /// `prefix` keeps lease ids unique across coordinator restarts.
     pub fn new(ttl: Duration, prefix: impl Into<String>) -> LeaseTable {
+        LeaseTable::with_max_failures(ttl, prefix, 3)
+    }
+
+    /// As [`LeaseTable::new`], blocking a worker for a job after `max_failures`
+    /// rejected uploads (at least 1).
+    pub fn with_max_failures(ttl: Duration, prefix: impl Into<String>, max_failures: u32) -> LeaseTable {
         LeaseTable {
             ttl,
+            max_failures: max_failures.max(1),
             prefix: prefix.into(),
             next: 0,
             leases: HashMap::new(),
             by_unit: HashMap::new(),
+            failures: HashMap::new(),
             expired_total: 0,
         }
     }
@@ -53,7 +85,7 @@ impl LeaseTable {
     }
 
     pub fn is_leased(&self, job: &str, unit: u32) -> bool {
-        self.by_unit.contains_key(&(job.to_string(), unit))
+        self.by_unit.get(job).is_some_and(|units| units.contains_key(&unit))
     }
 
     pub fn grant(&mut self, job: &str, unit: Unit, worker: &str, now: Instant) -> Lease {
@@ -65,7 +97,7 @@ impl LeaseTable {
             worker: worker.to_string(),
             expires: now + self.ttl,
         };
-        self.by_unit.insert((job.to_string(), unit.index), lease.id.clone());
+        self.by_unit.entry(job.to_string()).or_default().insert(unit.index, lease.id.clone());
         self.leases.insert(lease.id.clone(), lease.clone());
         lease
     }
@@ -81,23 +113,70 @@ impl LeaseTable {
         }
     }
 
+    /// The worker holding the live lease of `unit`, if any.
+    pub fn holder(&self, job: &str, unit: u32) -> Option<&str> {
+        let id = self.by_unit.get(job)?.get(&unit)?;
+        self.leases.get(id).map(|l| l.worker.as_str())
+    }
+
     /// The unit is done (by whichever worker): forget its lease.
     pub fn release_unit(&mut self, job: &str, unit: u32) {
-        if let Some(id) = self.by_unit.get(&(job.to_string(), unit)).cloned() {
+        if let Some(id) = self.by_unit.get(job).and_then(|u| u.get(&unit)).cloned() {
             self.remove(&id);
         }
     }
 
+    /// Forgets the job's leases and its record of failing workers.
     pub fn release_job(&mut self, job: &str) {
-        let ids: Vec<String> = self.leases.values().filter(|l| l.job == job).map(|l| l.id.clone()).collect();
-        for id in ids {
-            self.remove(&id);
+        if let Some(units) = self.by_unit.remove(job) {
+            for id in units.values() {
+                self.leases.remove(id);
+            }
         }
+        self.failures.remove(job);
+    }
+
+    /// `worker`'s upload of `unit` was rejected (a 4xx for its chunk): its
+    /// lease of that unit, if it holds it, ends now so the unit can go to
+    /// another worker, and the failure is counted. Returns true if this
+    /// failure blocked the worker for the job.
+    pub fn record_failure(&mut self, job: &str, unit: u32, worker: &str, reason: &str) -> bool {
+        if self.holder(job, unit) == Some(worker) {
+            self.release_unit(job, unit);
+        }
+        let f = self.failures.entry(job.to_string()).or_default().entry(worker.to_string()).or_default();
+        f.count += 1;
+        f.last_reason = reason.to_string();
+        f.count == self.max_failures
+    }
+
+    /// Whether `worker` gets no more units of `job`.
+    pub fn is_blocked(&self, job: &str, worker: &str) -> bool {
+        self.failures.get(job).and_then(|w| w.get(worker)).is_some_and(|f| f.count >= self.max_failures)
+    }
+
+    /// The workers blocked for `job`, by name.
+    pub fn blocked(&self, job: &str) -> Vec<BlockedWorker> {
+        let mut out: Vec<BlockedWorker> = self
+            .failures
+            .get(job)
+            .into_iter()
+            .flatten()
+            .filter(|(_, f)| f.count >= self.max_failures)
+            .map(|(w, f)| BlockedWorker { worker: w.clone(), failures: f.count, reason: f.last_reason.clone() })
+            .collect();
+        out.sort_by(|a, b| a.worker.cmp(&b.worker));
+        out
     }
 
     fn remove(&mut self, id: &str) {
         if let Some(l) = self.leases.remove(id) {
-            self.by_unit.remove(&(l.job, l.unit.index));
+            if let Some(units) = self.by_unit.get_mut(&l.job) {
+                units.remove(&l.unit.index);
+                if units.is_empty() {
+                    self.by_unit.remove(&l.job);
+                }
+            }
         }
     }
 
@@ -148,5 +227,40 @@ mod tests {
         assert!(!table.is_leased("a", 1) && table.is_leased("b", 1));
         table.release_job("a");
         assert_eq!(table.active(), 1);
+        assert!(!table.is_leased("a", 2));
+    }
+
+    #[test]
+    fn a_worker_is_blocked_after_max_failures_for_that_job_only() {
+        let t0 = Instant::now();
+        let mut table = LeaseTable::with_max_failures(Duration::from_secs(10), "t", 3);
+        for attempt in 1..=3 {
+            table.grant("a", unit(5), "bad", t0);
+            assert!(!table.is_blocked("a", "bad"), "blocked before failure {attempt}");
+            let blocked_now = table.record_failure("a", 5, "bad", &format!("garbage #{attempt}"));
+            assert_eq!(blocked_now, attempt == 3);
+            assert!(!table.is_leased("a", 5), "the failing worker's lease ends so another worker can take the unit");
+        }
+        assert!(table.is_blocked("a", "bad"));
+        assert!(!table.is_blocked("b", "bad"), "blocking is per job");
+        assert!(!table.is_blocked("a", "good"));
+        assert_eq!(
+            table.blocked("a"),
+            vec![BlockedWorker { worker: "bad".into(), failures: 3, reason: "garbage #3".into() }]
+        );
+        assert!(!table.record_failure("a", 5, "bad", "again"), "only the blocking failure reports true");
+        table.release_job("a");
+        assert!(!table.is_blocked("a", "bad") && table.blocked("a").is_empty());
+    }
+
+    #[test]
+    fn a_failure_does_not_end_another_workers_lease() {
+        let t0 = Instant::now();
+        let mut table = LeaseTable::with_max_failures(Duration::from_secs(10), "t", 2);
+        table.grant("a", unit(1), "good", t0);
+        // A late garbage upload of unit 1 by a worker that lost the lease.
+        table.record_failure("a", 1, "bad", "garbage");
+        assert_eq!(table.holder("a", 1), Some("good"));
+        assert!(table.blocked("a").is_empty(), "one failure of two");
     }
 }

@@ -96,6 +96,9 @@ struct ServeArgs {
     /// Seconds a lease lives without a heartbeat.
     #[arg(long = "lease-ttl-s", env = "LUX_LEASE_TTL_S", default_value_t = 30.0)]
     lease_ttl_s: f64,
+    /// Rejected uploads (422) after which a worker gets no more units of that job.
+    #[arg(long = "max-failures", env = "LUX_MAX_FAILURES", default_value_t = 3)]
+    max_failures: u32,
     /// Largest request body, MiB.
     #[arg(long = "max-body-mib", env = "LUX_MAX_BODY_MIB", default_value_t = 512)]
     max_body_mib: usize,
@@ -296,6 +299,7 @@ fn serve(args: &ServeArgs) -> anyhow::Result<()> {
         token: args.token.clone().filter(|t| !t.is_empty()),
         lease_ttl: std::time::Duration::from_secs_f64(args.lease_ttl_s),
         max_body_bytes: args.max_body_mib << 20,
+        max_failures: args.max_failures.max(1),
         exr_precision: if args.exr_half { ExrPrecision::Half } else { ExrPrecision::Float },
         ..ServerConfig::default()
     };

@@ -2,17 +2,26 @@
 
 use crate::finalize::{ExrPrecision, finalize, find_ffmpeg, write_render_record};
 use crate::job::JobSpec;
+use crate::leases::BlockedWorker;
 
 use crate::store::{JobStore, Store, StoreError};
 use serde::Serialize;
 use std::sync::{Arc, Mutex, RwLock};
-use std::time::Instant;
+use std::time::{Duration, Instant};
+
+/// How often a paused job hands out one lease to probe whether its disk has
+/// room again (workers holding a traced unit also retry their uploads).
+pub const PAUSE_PROBE_INTERVAL: Duration = Duration::from_secs(5);
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Phase {
     /// Units are being traced.
     Rendering,
+    /// The data disk is full: uploads are refused (507) and no units are
+    /// leased but a probe; rendering resumes by itself after the next upload
+    /// that fits.
+    Paused,
     /// Every unit is merged; outputs are being written.
     Finalizing,
     Done,
@@ -27,6 +36,8 @@ struct EntryState {
     /// Units merged by this process, and when the first was, for the ETA.
     merged_here: u64,
     first_merge: Option<Instant>,
+    /// Why the job is paused, and when it may lease its next probe unit.
+    paused: Option<(String, Instant)>,
 }
 
 /// One job: its store and its phase.
@@ -52,6 +63,10 @@ pub struct JobStatus {
     pub eta_seconds: Option<f64>,
     pub created_unix_ms: u64,
     pub error: Option<String>,
+    /// Why the job is paused (phase `paused`), e.g. the data disk is full.
+    pub paused_reason: Option<String>,
+    /// Workers this job no longer leases to, with the reason.
+    pub blocked_workers: Vec<BlockedWorker>,
 }
 
 impl JobEntry {
@@ -65,7 +80,10 @@ impl JobEntry {
         } else {
             Phase::Rendering
         };
-        JobEntry { store, state: Mutex::new(EntryState { phase, error: None, merged_here: 0, first_merge: None }) }
+        JobEntry {
+            store,
+            state: Mutex::new(EntryState { phase, error: None, merged_here: 0, first_merge: None, paused: None }),
+        }
     }
 
     pub fn phase(&self) -> Phase {
@@ -93,6 +111,8 @@ impl JobEntry {
             eta_seconds,
             created_unix_ms: self.store.created_unix_ms,
             error: state.error.clone(),
+            paused_reason: state.paused.as_ref().map(|(reason, _)| reason.clone()),
+            blocked_workers: Vec::new(),
         }
     }
 
@@ -102,11 +122,61 @@ impl JobEntry {
         state.first_merge.get_or_insert_with(Instant::now);
     }
 
+    /// The store could not write (disk full): stop leasing this job's units
+    /// until a write succeeds. Returns true if this call paused it.
+    pub fn pause(&self, reason: String, now: Instant) -> bool {
+        let mut state = self.state.lock().expect("lock");
+        match state.phase {
+            Phase::Rendering => {
+                state.phase = Phase::Paused;
+                state.paused = Some((reason, now + PAUSE_PROBE_INTERVAL));
+                true
+            }
+            Phase::Paused => {
+                if let Some((r, _)) = state.paused.as_mut() {
+                    *r = reason;
+                }
+                false
+            }
+            _ => false,
+        }
+    }
+
+    /// A write succeeded: a paused job renders again. Returns true if it was paused.
+    pub fn resume(&self) -> bool {
+        let mut state = self.state.lock().expect("lock");
+        if state.phase == Phase::Paused {
+            state.phase = Phase::Rendering;
+            state.paused = None;
+            true
+        } else {
+            false
+        }
+    }
+
+    /// Whether a unit of this job may be leased at `now`: while rendering,
+    /// always; while paused, once per [`PAUSE_PROBE_INTERVAL`].
+    pub fn leasable(&self, now: Instant) -> bool {
+        let mut state = self.state.lock().expect("lock");
+        match state.phase {
+            Phase::Rendering => true,
+            Phase::Paused => match state.paused.as_mut() {
+                Some((_, probe_at)) if *probe_at <= now => {
+                    *probe_at = now + PAUSE_PROBE_INTERVAL;
+                    true
+                }
+                _ => false,
+            },
+            _ => false,
+        }
+    }
+
     /// Moves a complete rendering job to Finalizing; true if this call did
     /// (so exactly one caller runs the finalisation).
     pub fn begin_finalizing(&self) -> bool {
         let mut state = self.state.lock().expect("lock");
-        if state.phase == Phase::Rendering && self.store.is_complete() {
+        if matches!(state.phase, Phase::Rendering | Phase::Paused) && self.store.is_complete() {
+            state.paused = None;
             state.phase = Phase::Finalizing;
             true
         } else {
@@ -142,8 +212,9 @@ impl JobEntry {
 
     pub fn cancel(&self) -> Result<(), StoreError> {
         let mut state = self.state.lock().expect("lock");
-        if matches!(state.phase, Phase::Rendering) {
+        if matches!(state.phase, Phase::Rendering | Phase::Paused) {
             self.store.cancel()?;
+            state.paused = None;
             state.phase = Phase::Cancelled;
         }
         Ok(())
@@ -164,7 +235,7 @@ impl Registry {
         for id in store.job_ids()? {
             jobs.push(Arc::new(JobEntry::new(store.open_job(&id)?)));
         }
-        jobs.sort_by_key(|j| (j.store.created_unix_ms, j.store.job.id.clone()));
+        jobs.sort_by_key(|j| (j.store.created_unix_ms, j.store.queue_seq, j.store.job.id.clone()));
         Ok(Registry { store, jobs: RwLock::new(jobs) })
     }
 
@@ -178,7 +249,8 @@ impl Registry {
         if let Some(existing) = jobs.iter().find(|j| j.store.job.id == id) {
             return Ok((existing.clone(), false));
         }
-        let entry = Arc::new(JobEntry::new(self.store.create_job(spec)?));
+        let seq = jobs.iter().map(|j| j.store.queue_seq).max().map_or(1, |s| s + 1);
+        let entry = Arc::new(JobEntry::new(self.store.create_job_queued(spec, seq)?));
         jobs.push(entry.clone());
         Ok((entry, true))
     }
@@ -189,5 +261,63 @@ impl Registry {
 
     pub fn list(&self) -> Vec<Arc<JobEntry>> {
         self.jobs.read().expect("lock").clone()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tiny() -> JobSpec {
+        let mut spec = JobSpec { tile: 8, batch_spp: Some(1), ..Default::default() };
+        spec.settings.width = 8;
+        spec.settings.height = 8;
+        spec.settings.spp = 2;
+        spec.settings.bins = 4;
+        spec
+    }
+
+    #[test]
+    fn a_paused_job_leases_one_probe_per_interval_and_resumes_on_a_write() {
+        let dir = std::env::temp_dir().join(format!("lux-registry-pause-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let registry = Registry::open(Store::open(&dir).expect("store")).expect("registry");
+        let (entry, _) = registry.create(&tiny()).expect("job");
+        let t0 = Instant::now();
+        let ms = Duration::from_millis;
+        assert!(entry.leasable(t0));
+        assert!(entry.pause("disk full".into(), t0));
+        assert!(!entry.pause("still full".into(), t0 + ms(1)), "already paused");
+        assert_eq!(entry.phase(), Phase::Paused);
+        assert_eq!(entry.status().paused_reason.as_deref(), Some("still full"));
+        assert!(!entry.leasable(t0));
+        assert!(!entry.leasable(t0 + PAUSE_PROBE_INTERVAL - ms(1)));
+        assert!(entry.leasable(t0 + PAUSE_PROBE_INTERVAL), "one probe lease after the interval");
+        assert!(!entry.leasable(t0 + PAUSE_PROBE_INTERVAL + ms(1)), "only one");
+        assert!(entry.leasable(t0 + PAUSE_PROBE_INTERVAL * 2));
+        assert!(entry.resume());
+        assert!(!entry.resume());
+        assert_eq!(entry.phase(), Phase::Rendering);
+        assert_eq!(entry.status().paused_reason, None);
+        assert!(entry.leasable(t0));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn queue_order_survives_a_reopen_within_one_millisecond() {
+        let dir = std::env::temp_dir().join(format!("lux-registry-order-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let registry = Registry::open(Store::open(&dir).expect("store")).expect("registry");
+        let ids: Vec<String> = (0..20)
+            .map(|seed| {
+                let mut spec = tiny();
+                spec.settings.seed = seed;
+                registry.create(&spec).expect("job").0.store.job.id.clone()
+            })
+            .collect();
+        let reopened = Registry::open(Store::open(&dir).expect("store")).expect("registry");
+        let order: Vec<String> = reopened.list().iter().map(|j| j.store.job.id.clone()).collect();
+        assert_eq!(order, ids);
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -9,7 +9,7 @@ use crate::finalize::{ExrPrecision, preview_png};
 use crate::job::JobSpec;
 use crate::leases::LeaseTable;
 use crate::registry::{JobEntry, JobStatus, Phase, Registry};
-use crate::store::Ingest;
+use crate::store::{Ingest, StoreError};
 use axum::body::Bytes;
 use axum::extract::rejection::JsonRejection;
 use axum::extract::{DefaultBodyLimit, Path, Request, State};
@@ -39,6 +39,8 @@ pub struct ServerConfig {
     pub request_timeout: Duration,
     /// Precision of the per-bin EXR outputs.
     pub exr_precision: ExrPrecision,
+    /// Rejected uploads (422) after which a worker gets no more units of that job.
+    pub max_failures: u32,
 }
 
 impl Default for ServerConfig {
@@ -49,6 +51,7 @@ impl Default for ServerConfig {
             max_body_bytes: 512 << 20,
             request_timeout: Duration::from_secs(300),
             exr_precision: ExrPrecision::Float,
+            max_failures: 3,
         }
     }
 }
@@ -60,6 +63,7 @@ struct Counters {
     chunks_rejected: AtomicU64,
     chunk_bytes: AtomicU64,
     leases_granted: AtomicU64,
+    disk_full: AtomicU64,
 }
 
 /// Everything a handler needs.
@@ -77,7 +81,11 @@ impl AppState {
         let started = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_millis());
         AppState {
             registry: Arc::new(registry),
-            leases: Arc::new(Mutex::new(LeaseTable::new(config.lease_ttl, format!("{started:x}")))),
+            leases: Arc::new(Mutex::new(LeaseTable::with_max_failures(
+                config.lease_ttl,
+                format!("{started:x}"),
+                config.max_failures,
+            ))),
             token: config.token.as_deref().map(Arc::from),
             counters: Arc::new(Counters::default()),
             exr_precision: config.exr_precision,
@@ -174,6 +182,16 @@ fn json_body<T>(body: Result<Json<T>, JsonRejection>) -> Result<T, ApiError> {
     })
 }
 
+/// The job's status with the workers it blocked.
+fn job_status_of(state: &AppState, entry: &JobEntry) -> JobStatus {
+    let mut status = entry.status();
+    status.blocked_workers = state.leases.lock().expect("lock").blocked(&entry.store.job.id);
+    status
+}
+
+/// The header a worker names itself with on uploads (its lease request's `worker`).
+pub const WORKER_HEADER: &str = "x-lux-worker";
+
 fn find(state: &AppState, id: &str) -> Result<Arc<JobEntry>, ApiError> {
     state.registry.get(id).ok_or_else(|| ApiError::NotFound(format!("job {id} not found")))
 }
@@ -189,15 +207,17 @@ async fn create_job(
         .map_err(|e| ApiError::Internal(e.to_string()))??;
     tracing::info!(job = %entry.store.job.id, created, "job submitted");
     let status = if created { StatusCode::CREATED } else { StatusCode::OK };
-    Ok((status, [(header::LOCATION, format!("/v1/jobs/{}", entry.store.job.id))], Json(entry.status())).into_response())
+    Ok((status, [(header::LOCATION, format!("/v1/jobs/{}", entry.store.job.id))], Json(job_status_of(&state, &entry)))
+        .into_response())
 }
 
 async fn list_jobs(State(state): State<AppState>) -> Json<Vec<JobStatus>> {
-    Json(state.registry.list().iter().map(|j| j.status()).collect())
+    Json(state.registry.list().iter().map(|j| job_status_of(&state, j)).collect())
 }
 
 async fn job_status(State(state): State<AppState>, Path(id): Path<String>) -> Result<Json<JobStatus>, ApiError> {
-    Ok(Json(find(&state, &id)?.status()))
+    let entry = find(&state, &id)?;
+    Ok(Json(job_status_of(&state, &entry)))
 }
 
 async fn job_spec(State(state): State<AppState>, Path(id): Path<String>) -> Result<Json<JobSpec>, ApiError> {
@@ -208,7 +228,7 @@ async fn cancel_job(State(state): State<AppState>, Path(id): Path<String>) -> Re
     let entry = find(&state, &id)?;
     entry.cancel()?;
     state.leases.lock().expect("lock").release_job(&id);
-    Ok(Json(entry.status()))
+    Ok(Json(job_status_of(&state, &entry)))
 }
 
 async fn acquire_lease(
@@ -223,11 +243,11 @@ async fn acquire_lease(
     let mut leases = state.leases.lock().expect("lock");
     leases.expire(now);
     for entry in state.registry.list() {
-        if entry.phase() != Phase::Rendering {
+        let job = &entry.store.job.id;
+        if leases.is_blocked(job, &request.worker) || !entry.leasable(now) {
             continue;
         }
-        let job = &entry.store.job.id;
-        if let Some(unit) = entry.store.missing_units().into_iter().find(|u| !leases.is_leased(job, u.index)) {
+        if let Some(unit) = entry.store.next_missing(|u| leases.is_leased(job, u)) {
             let lease = leases.grant(job, unit, &request.worker, now);
             state.counters.leases_granted.fetch_add(1, Ordering::Relaxed);
             tracing::debug!(job = %job, unit = unit.index, worker = %request.worker, lease = %lease.id, "lease granted");
@@ -261,6 +281,7 @@ async fn heartbeat(
 async fn upload_chunk(
     State(state): State<AppState>,
     Path((id, unit)): Path<(String, String)>,
+    headers: axum::http::HeaderMap,
     body: Bytes,
 ) -> Result<Json<UploadReply>, ApiError> {
     let entry = find(&state, &id)?;
@@ -279,11 +300,25 @@ async fn upload_chunk(
             if e.is_client_error() {
                 state.counters.chunks_rejected.fetch_add(1, Ordering::Relaxed);
                 tracing::warn!(job = %id, unit, error = %e, "chunk rejected");
+                if matches!(e, StoreError::Chunk(_)) {
+                    note_bad_chunk(&state, &id, unit, &headers, &e.to_string());
+                }
+            } else if e.is_disk_full() {
+                state.counters.disk_full.fetch_add(1, Ordering::Relaxed);
+                tracing::error!(job = %id, unit, error = %e, "data disk full; job paused until space is freed");
+                entry.pause("the data disk is full; uploads are refused until space is freed".into(), Instant::now());
+                return Err(ApiError::InsufficientStorage(format!(
+                    "the coordinator's data disk is full; job {id} is paused and this upload can be retried \
+                     once space is freed"
+                )));
             }
             return Err(e.into());
         }
     };
     state.leases.lock().expect("lock").release_unit(&id, unit);
+    if entry.resume() {
+        tracing::info!(job = %id, "a write succeeded; job resumed");
+    }
     let status = match outcome {
         Ingest::Merged => {
             state.counters.chunks_merged.fetch_add(1, Ordering::Relaxed);
@@ -299,6 +334,20 @@ async fn upload_chunk(
         }
     };
     Ok(Json(UploadReply { status }))
+}
+
+/// Counts a rejected chunk against the worker that sent it (named by
+/// [`WORKER_HEADER`], else the holder of the unit's lease); blocks it for
+/// the job after `max_failures`.
+fn note_bad_chunk(state: &AppState, job: &str, unit: u32, headers: &axum::http::HeaderMap, reason: &str) {
+    let mut leases = state.leases.lock().expect("lock");
+    let named = headers.get(WORKER_HEADER).and_then(|v| v.to_str().ok()).filter(|w| !w.is_empty() && w.len() <= 256);
+    let Some(worker) = named.map(str::to_string).or_else(|| leases.holder(job, unit).map(str::to_string)) else {
+        return;
+    };
+    if leases.record_failure(job, unit, &worker, reason) {
+        tracing::warn!(job, worker = %worker, "worker blocked for this job after repeated rejected uploads");
+    }
 }
 
 fn spawn_finalize(entry: Arc<JobEntry>, precision: ExrPrecision) {
@@ -414,7 +463,7 @@ async fn metrics(State(state): State<AppState>) -> impl IntoResponse {
     let c = &state.counters;
     let mut text = String::new();
     text.push_str("# HELP lux_jobs Jobs by phase.\n# TYPE lux_jobs gauge\n");
-    for phase in ["rendering", "finalizing", "done", "failed", "cancelled"] {
+    for phase in ["rendering", "paused", "finalizing", "done", "failed", "cancelled"] {
         text.push_str(&format!("lux_jobs{{phase=\"{phase}\"}} {}\n", by_phase.get(phase).copied().unwrap_or(0)));
     }
     let lines = [
@@ -429,6 +478,12 @@ async fn metrics(State(state): State<AppState>) -> impl IntoResponse {
         ),
         ("lux_leases_expired_total", "counter", "Leases that expired without a result.", expired),
         ("lux_chunk_bytes_total", "counter", "Bytes of chunk uploads received.", c.chunk_bytes.load(Ordering::Relaxed)),
+        (
+            "lux_disk_full_total",
+            "counter",
+            "Uploads refused because the data disk was full.",
+            c.disk_full.load(Ordering::Relaxed),
+        ),
     ];
     for (name, kind, help, value) in lines {
         text.push_str(&format!("# HELP {name} {help}\n# TYPE {name} {kind}\n{name} {value}\n"));

@@ -50,6 +50,15 @@ pub enum StoreError {
 }
 
 impl StoreError {
+    /// Whether the data directory's file system is out of space (or quota),
+    /// which clears once space is freed: the job pauses instead of failing.
+    pub fn is_disk_full(&self) -> bool {
+        match self {
+            StoreError::Io { source, .. } => is_disk_full(source),
+            _ => false,
+        }
+    }
+
     /// Whether the request was at fault (a 4xx), as opposed to the store.
     pub fn is_client_error(&self) -> bool {
         matches!(
@@ -61,6 +70,12 @@ impl StoreError {
                 | StoreError::Chunk(_)
         )
     }
+}
+
+/// ENOSPC or EDQUOT.
+pub fn is_disk_full(e: &std::io::Error) -> bool {
+    matches!(e.kind(), std::io::ErrorKind::StorageFull | std::io::ErrorKind::QuotaExceeded)
+        || matches!(e.raw_os_error(), Some(28 | 122))
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> StoreError + '_ {
@@ -114,6 +129,10 @@ struct JobRecord {
     /// Creation time, milliseconds since the Unix epoch (orders the queue).
     #[serde(default)]
     created_unix_ms: u64,
+    /// Place in the queue among jobs created in the same millisecond (the
+    /// registry's submission order, so a restart keeps the order).
+    #[serde(default)]
+    queue_seq: u64,
 }
 
 /// The result of handing a chunk to a job.
@@ -130,12 +149,41 @@ pub enum Ingest {
 pub struct JobStore {
     pub job: Job,
     pub created_unix_ms: u64,
+    /// Submission order among jobs created in the same millisecond.
+    pub queue_seq: u64,
     dir: PathBuf,
     shard_bins: u32,
     units: Vec<Unit>,
-    done: Mutex<Vec<bool>>,
+    done: Mutex<Done>,
     /// Serialises merges into the same tile's accumulators.
     tile_locks: Vec<Mutex<()>>,
+}
+
+/// Which units are merged, with a count and a low-water mark so progress
+/// and "the next missing unit" need not scan the whole plan.
+#[derive(Debug)]
+struct Done {
+    flags: Vec<bool>,
+    count: usize,
+    /// Every unit below this index is done.
+    low: usize,
+}
+
+impl Done {
+    fn new(flags: Vec<bool>) -> Done {
+        let count = flags.iter().filter(|d| **d).count();
+        let low = flags.iter().position(|d| !*d).unwrap_or(flags.len());
+        Done { flags, count, low }
+    }
+
+    fn set(&mut self, unit: usize) {
+        if !std::mem::replace(&mut self.flags[unit], true) {
+            self.count += 1;
+        }
+        while self.low < self.flags.len() && self.flags[self.low] {
+            self.low += 1;
+        }
+    }
 }
 
 /// The data directory.
@@ -163,6 +211,11 @@ impl Store {
 
     /// Creates the job, or opens it if the same spec was submitted before.
     pub fn create_job(&self, spec: &JobSpec) -> Result<JobStore, StoreError> {
+        self.create_job_queued(spec, 0)
+    }
+
+    /// As [`Store::create_job`], recording the job's place in the queue.
+    pub fn create_job_queued(&self, spec: &JobSpec, queue_seq: u64) -> Result<JobStore, StoreError> {
         let job = Job::new(spec)?;
         let dir = self.job_dir(&job.id);
         let record_path = dir.join("job.json");
@@ -171,7 +224,7 @@ impl Store {
             let shard_bins = (self.shard_budget_bytes / per_bin).clamp(1, job.settings.bins().count() as u64) as u32;
             let created_unix_ms =
                 std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_millis() as u64);
-            let record = JobRecord { spec: spec.clone(), shard_bins, created_unix_ms };
+            let record = JobRecord { spec: spec.clone(), shard_bins, created_unix_ms, queue_seq };
             atomic_write(&record_path, &serde_json::to_vec_pretty(&record).expect("a record serialises"))?;
         }
         JobStore::open(dir)
@@ -216,8 +269,9 @@ impl JobStore {
         let tiles = job.tile_count() as usize;
         let store = JobStore {
             created_unix_ms: record.created_unix_ms,
+            queue_seq: record.queue_seq,
             shard_bins: record.shard_bins.clamp(1, job.settings.bins().count()),
-            done: Mutex::new(vec![false; units.len()]),
+            done: Mutex::new(Done::new(vec![false; units.len()])),
             tile_locks: (0..tiles).map(|_| Mutex::new(())).collect(),
             units,
             job,
@@ -245,10 +299,7 @@ impl JobStore {
                 }
             }
         }
-        let mut done = self.done.lock().expect("lock");
-        for (d, c) in done.iter_mut().zip(count) {
-            *d = c as usize == shards;
-        }
+        *self.done.lock().expect("lock") = Done::new(count.into_iter().map(|c| c as usize == shards).collect());
         Ok(())
     }
 
@@ -265,7 +316,8 @@ impl JobStore {
     pub fn complete_spp(&self) -> u64 {
         let done = self.done.lock().expect("lock");
         let tiles = self.job.tile_count() as usize;
-        let complete_batches = done.chunks(tiles).take_while(|batch| batch.iter().all(|d| *d)).count() as u64;
+        // Units are batch-major: the batches wholly below the first missing unit.
+        let complete_batches = (done.low / tiles.max(1)) as u64;
         (complete_batches * self.job.plan.batch_spp).min(self.job.settings.spp())
     }
 
@@ -294,21 +346,30 @@ impl JobStore {
     /// (units done, units in the plan).
     pub fn progress(&self) -> (usize, usize) {
         let done = self.done.lock().expect("lock");
-        (done.iter().filter(|d| **d).count(), done.len())
+        (done.count, done.flags.len())
     }
 
     pub fn is_done(&self, unit: u32) -> bool {
-        self.done.lock().expect("lock").get(unit as usize).copied().unwrap_or(false)
+        self.done.lock().expect("lock").flags.get(unit as usize).copied().unwrap_or(false)
     }
 
     pub fn is_complete(&self) -> bool {
-        self.done.lock().expect("lock").iter().all(|d| *d)
+        let done = self.done.lock().expect("lock");
+        done.count == done.flags.len()
     }
 
     /// Units not yet merged, in plan order.
     pub fn missing_units(&self) -> Vec<Unit> {
         let done = self.done.lock().expect("lock");
-        self.units.iter().filter(|u| !done[u.index as usize]).copied().collect()
+        self.units[done.low..].iter().filter(|u| !done.flags[u.index as usize]).copied().collect()
+    }
+
+    /// The first unit in plan order that is not merged and not `skip`ped.
+    /// Starts at the first missing unit, so it costs the skipped units plus
+    /// the done ones between the missing, not the whole plan.
+    pub fn next_missing(&self, mut skip: impl FnMut(u32) -> bool) -> Option<Unit> {
+        let done = self.done.lock().expect("lock");
+        self.units[done.low..].iter().find(|u| !done.flags[u.index as usize] && !skip(u.index)).copied()
     }
 
     pub fn is_cancelled(&self) -> bool {
@@ -390,7 +451,7 @@ impl JobStore {
             replace_file(&path, &acc.encode())?;
             merged_any = true;
         }
-        self.done.lock().expect("lock")[unit_index as usize] = true;
+        self.done.lock().expect("lock").set(unit_index as usize);
         Ok(if merged_any { Ingest::Merged } else { Ingest::Duplicate })
     }
 

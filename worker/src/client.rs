@@ -53,11 +53,19 @@ impl Client {
     }
 
     pub fn put_bytes(&self, path: &str, bytes: &[u8]) -> Result<Answer, ureq::Error> {
-        Self::answer(
-            self.auth(self.agent.put(format!("{}{path}", self.base)))
-                .header("Content-Type", "application/octet-stream")
-                .send(bytes),
-        )
+        self.put_bytes_as(path, bytes, None)
+    }
+
+    /// A PUT naming the uploading worker (`X-Lux-Worker`), so the coordinator
+    /// can tell whose chunks it keeps rejecting.
+    pub fn put_bytes_as(&self, path: &str, bytes: &[u8], worker: Option<&str>) -> Result<Answer, ureq::Error> {
+        let mut req = self
+            .auth(self.agent.put(format!("{}{path}", self.base)))
+            .header("Content-Type", "application/octet-stream");
+        if let Some(w) = worker {
+            req = req.header("X-Lux-Worker", w);
+        }
+        Self::answer(req.send(bytes))
     }
 }
 

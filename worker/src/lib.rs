@@ -172,7 +172,7 @@ fn upload(
     let path = format!("/v1/jobs/{}/units/{}", grant.job_id, grant.unit.index);
     let mut backoff = Duration::from_millis(100);
     for attempt in 1.. {
-        match client.put_bytes(&path, chunk) {
+        match client.put_bytes_as(&path, chunk, Some(config.name.as_str())) {
             Ok(a) if a.status == 200 => {
                 match serde_json::from_slice::<UploadReply>(&a.body) {
                     Ok(r) if r.status == lux_common::wire::UploadStatus::Duplicate => stats.duplicates += 1,
