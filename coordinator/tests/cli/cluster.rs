@@ -5,7 +5,7 @@ use crate::support::*;
 use std::time::{Duration, Instant};
 
 /// Submits the SMALL job (or `flags`) with `lux submit`; returns the job id.
-fn submit(port: u16, flags: &[&str]) -> String {
+pub fn submit(port: u16, flags: &[&str]) -> String {
     // The job flags only: --no-video and --quiet belong to `lux render`.
     let job_flags = flags.iter().filter(|f| !matches!(**f, "--no-video" | "--quiet"));
     let output = lux()
@@ -18,7 +18,7 @@ fn submit(port: u16, flags: &[&str]) -> String {
     String::from_utf8(output.stdout).expect("utf8").trim().to_string()
 }
 
-fn fetch(port: u16, job: &str, out: &std::path::Path) {
+pub fn fetch(port: u16, job: &str, out: &std::path::Path) {
     let status = lux()
         .args(["fetch", job, "--coordinator", &format!("http://127.0.0.1:{port}"), "--out"])
         .arg(out)
@@ -27,7 +27,7 @@ fn fetch(port: u16, job: &str, out: &std::path::Path) {
     assert!(status.success());
 }
 
-fn local_reference(dir: &std::path::Path, flags: &[&str]) -> Vec<Vec<f32>> {
+pub fn local_reference(dir: &std::path::Path, flags: &[&str]) -> Vec<Vec<f32>> {
     let out = dir.join("local");
     assert!(lux().args(flags).arg("--out").arg(&out).status().expect("lux render").success());
     read_volume(&out)
@@ -50,7 +50,7 @@ fn three_workers_equal_the_local_render() {
 
 /// A bigger job for the kill test: 12 tiles × 8 batches = 96 units.
 #[rustfmt::skip]
-const BIGGER: &[&str] = &["--width", "64", "--height", "48", "--tile", "16", "--spp", "16", "--batch-spp", "2", "--bins", "60", "--dt-ps", "100", "--no-video", "--quiet"];
+pub const BIGGER: &[&str] = &["--width", "64", "--height", "48", "--tile", "16", "--spp", "16", "--batch-spp", "2", "--bins", "60", "--dt-ps", "100", "--no-video", "--quiet"];
 
 /// DESIGN.md invariant 3: the coordinator is SIGKILLed mid-render and
 /// restarted on the same data, and a worker is SIGKILLed mid-unit; the job

@@ -1,6 +1,8 @@
 //! End-to-end tests of the `lux` binary: real processes, real files, real signals.
 
 mod cluster;
+mod faults;
 mod http;
+mod load;
 mod local_render;
 mod support;

@@ -146,3 +146,90 @@ pub fn wait_done(port: u16, job: &str, timeout: Duration) {
         std::thread::sleep(Duration::from_millis(50));
     }
 }
+
+/// A worker process with extra flags (`--name`, `--max-backoff-s`, …).
+pub fn start_worker_with(port: u16, extra: &[&str]) -> Proc {
+    Proc(
+        lux()
+            .args(["worker", "--coordinator", &format!("http://127.0.0.1:{port}"), "--threads", "1"])
+            .args(extra)
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("spawn worker"),
+    )
+}
+
+/// SplitMix64: a seeded, repeatable stream for fault schedules.
+#[derive(Debug, Clone)]
+pub struct Rng(pub u64);
+
+impl Rng {
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in `lo..hi` (hi > lo).
+    pub fn range(&mut self, lo: u64, hi: u64) -> u64 {
+        lo + self.next_u64() % (hi - lo)
+    }
+}
+
+/// The unit lists of every accumulator of `job` under the data directory,
+/// by (shard directory, tile file) name.
+pub fn accumulator_units(data: &Path, job: &str) -> Vec<((String, String), Vec<u32>)> {
+    let mut out = Vec::new();
+    let acc = data.join("jobs").join(job).join("acc");
+    let Ok(shards) = std::fs::read_dir(&acc) else { return out };
+    for shard in shards.filter_map(|e| e.ok()) {
+        for tile in std::fs::read_dir(shard.path()).expect("shard dir").filter_map(|e| e.ok()) {
+            let name = tile.file_name().to_string_lossy().into_owned();
+            if name.starts_with('.') {
+                continue;
+            }
+            let file = std::fs::File::open(tile.path()).expect("accumulator");
+            let header = lux_coordinator::accumulator::Accumulator::read_header(std::io::BufReader::new(file))
+                .expect("readable accumulator header");
+            out.push(((shard.file_name().to_string_lossy().into_owned(), name), header.units));
+        }
+    }
+    out.sort();
+    out
+}
+
+/// Asserts every unit of the plan is in every shard exactly once: each
+/// accumulator's list is strictly ascending (no unit twice), holds only its
+/// own tile's units, and each shard's lists together are all `units` units.
+pub fn assert_each_unit_merged_once(data: &Path, job: &str, units: u32, tiles: u32) {
+    let accs = accumulator_units(data, job);
+    let mut per_shard: std::collections::BTreeMap<String, Vec<u32>> = Default::default();
+    for ((shard, tile), list) in &accs {
+        assert!(list.windows(2).all(|w| w[0] < w[1]), "{shard}/{tile} lists a unit twice or out of order: {list:?}");
+        let t: u32 = tile.trim_start_matches('t').trim_end_matches(".acc").parse().expect("tile number");
+        assert!(list.iter().all(|u| u % tiles == t), "{shard}/{tile} holds another tile's unit: {list:?}");
+        per_shard.entry(shard.clone()).or_default().extend(list);
+    }
+    assert!(!per_shard.is_empty(), "no accumulators for {job}");
+    for (shard, mut all) in per_shard {
+        all.sort_unstable();
+        assert_eq!(all, (0..units).collect::<Vec<_>>(), "shard {shard}: units missing or merged twice");
+    }
+}
+
+/// Temporary files (`.NAME.tmp-…`) left anywhere under `dir`.
+pub fn temp_files(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let Ok(entries) = std::fs::read_dir(dir) else { return out };
+    for e in entries.filter_map(|e| e.ok()) {
+        let p = e.path();
+        if p.is_dir() {
+            out.extend(temp_files(&p));
+        } else if e.file_name().to_string_lossy().contains(".tmp-") {
+            out.push(p);
+        }
+    }
+    out
+}
