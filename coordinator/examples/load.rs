@@ -1,0 +1,230 @@
+//! Load generator: many simulated workers' lease / heartbeat / upload
+//! traffic against one `lux serve` on loopback (issue 6, "Load").
+//!
+//! ```text
+//! cargo build --release -p lux-coordinator --bin lux --example load
+//! target/release/examples/load [--workers 200] [--seconds 60] [--max-leases 20000] [--lux target/release/lux]
+//! ```
+//!
+//! It starts a coordinator on a fresh data directory, submits one job of
+//! 65 536 tiny units (256×256 in 8×8 tiles × 64 batches of 1 spp, 4 bins),
+//! and precomputes a valid (all-zero) EXR chunk for the first `max-leases`
+//! units so tracing is not the bottleneck. Each simulated worker loops
+//! lease → heartbeat → upload until `seconds` have passed or `max-leases`
+//! leases were granted, then everything stops by itself. It prints leases
+//! per second, p50/p99 latency per request kind, the coordinator's RSS at
+//! start, middle and end (and the peak of samples every 250 ms), and checks
+//! that every upload answered "merged" is counted by the coordinator.
+
+use lux_common::chunk::{ChunkInfo, encode_chunk};
+use lux_common::histogram::TileHistogram;
+use lux_common::job::JobSpec;
+use lux_common::wire::{LeaseGrant, LeaseRequest, UploadReply, UploadStatus};
+use lux_worker::client::{Client, error_text};
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+#[derive(Debug, Default)]
+struct Latencies {
+    lease: Vec<Duration>,
+    heartbeat: Vec<Duration>,
+    upload: Vec<Duration>,
+}
+
+struct Coordinator(Child);
+
+impl Drop for Coordinator {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn rss_kib(pid: u32) -> u64 {
+    std::fs::read_to_string(format!("/proc/{pid}/status"))
+        .ok()
+        .and_then(|s| {
+            s.lines().find_map(|l| l.strip_prefix("VmRSS:").map(|v| v.trim().trim_end_matches(" kB").to_string()))
+        })
+        .and_then(|v| v.trim().parse().ok())
+        .unwrap_or(0)
+}
+
+fn percentile(v: &mut [Duration], p: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_unstable();
+    v[((v.len() - 1) as f64 * p).round() as usize].as_secs_f64() * 1e3
+}
+
+fn main() -> anyhow::Result<()> {
+    let args: Vec<String> = std::env::args().collect();
+    let flag = |name: &str| args.iter().position(|a| a == name).and_then(|i| args.get(i + 1)).cloned();
+    let workers: usize = flag("--workers").map_or(Ok(200), |v| v.parse())?;
+    let seconds: f64 = flag("--seconds").map_or(Ok(60.0), |v| v.parse())?;
+    let max_leases: u64 = flag("--max-leases").map_or(Ok(20_000), |v| v.parse())?;
+    let lux = match flag("--lux") {
+        Some(p) => PathBuf::from(p),
+        None => std::env::current_exe()?.parent().and_then(|p| p.parent()).map(|p| p.join("lux")).expect("exe dir"),
+    };
+    anyhow::ensure!(lux.exists(), "no lux binary at {} (build it, or pass --lux PATH)", lux.display());
+
+    let data = std::env::temp_dir().join(format!("lux-load-{}", std::process::id()));
+    let port = std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port();
+    let base = format!("http://127.0.0.1:{port}");
+    let coordinator = Coordinator(
+        Command::new(&lux)
+            .args(["serve", "--listen", &format!("127.0.0.1:{port}"), "--lease-ttl-s", "30", "--data"])
+            .arg(&data)
+            .env("LUX_LOG", "warn")
+            .stderr(Stdio::inherit())
+            .spawn()?,
+    );
+    let pid = coordinator.0.id();
+    let client = Client::new(&base, None);
+    let started = Instant::now();
+    while client.get("/healthz").map(|a| a.status).ok() != Some(200) {
+        anyhow::ensure!(started.elapsed() < Duration::from_secs(30), "coordinator did not start");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+
+    let mut spec = JobSpec { tile: 8, batch_spp: Some(1), ..Default::default() };
+    spec.settings.width = 256;
+    spec.settings.height = 256;
+    spec.settings.spp = 64;
+    spec.settings.bins = 4;
+    spec.settings.dt_ps = 1000.0;
+    let answer = client.post_json("/v1/jobs", &spec)?;
+    anyhow::ensure!(answer.status == 201, "submit: {}", error_text(&answer));
+    let job: serde_json::Value = serde_json::from_slice(&answer.body)?;
+    let job_id = job["id"].as_str().expect("id").to_string();
+    let valid = spec.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
+    let units = valid.units();
+    let precomputed = (max_leases as usize + workers).min(units.len());
+    eprintln!("job {job_id}: {} units; precomputing {precomputed} zero chunks…", units.len());
+    let chunks: Arc<Vec<Vec<u8>>> = Arc::new(
+        units[..precomputed]
+            .iter()
+            .map(|u| {
+                let info = ChunkInfo { job_id: job_id.clone(), unit: *u, frame_width: 256, frame_height: 256, bins: 4 };
+                encode_chunk(&TileHistogram::new(u.tile, 4), &info, 4).expect("encode")
+            })
+            .collect(),
+    );
+    let rss_start = rss_kib(pid);
+
+    let stop = Arc::new(AtomicBool::new(false));
+    let granted = Arc::new(AtomicU64::new(0));
+    let merged = Arc::new(AtomicU64::new(0));
+    let errors = Arc::new(AtomicU64::new(0));
+    let deadline = Instant::now() + Duration::from_secs_f64(seconds);
+    let t0 = Instant::now();
+    let threads: Vec<_> = (0..workers)
+        .map(|w| {
+            let (base, job_id, chunks) = (base.clone(), job_id.clone(), chunks.clone());
+            let (stop, granted, merged, errors) = (stop.clone(), granted.clone(), merged.clone(), errors.clone());
+            std::thread::Builder::new().stack_size(256 << 10).spawn(move || {
+                let client = Client::new(&base, None);
+                let name = format!("load-{w}");
+                let mut lat = Latencies::default();
+                while !stop.load(Ordering::Relaxed) && Instant::now() < deadline {
+                    if granted.load(Ordering::Relaxed) >= max_leases {
+                        break;
+                    }
+                    let t = Instant::now();
+                    let a = client.post_json("/v1/leases", &LeaseRequest { worker: name.clone() });
+                    lat.lease.push(t.elapsed());
+                    let grant: LeaseGrant = match a {
+                        Ok(a) if a.status == 200 => serde_json::from_slice(&a.body).expect("grant"),
+                        Ok(a) if a.status == 204 => break,
+                        _ => {
+                            errors.fetch_add(1, Ordering::Relaxed);
+                            continue;
+                        }
+                    };
+                    granted.fetch_add(1, Ordering::Relaxed);
+                    let t = Instant::now();
+                    let hb =
+                        client.post_json(&format!("/v1/leases/{}/heartbeat", grant.lease_id), &serde_json::json!({}));
+                    lat.heartbeat.push(t.elapsed());
+                    if !matches!(hb, Ok(ref a) if a.status == 200) {
+                        errors.fetch_add(1, Ordering::Relaxed);
+                    }
+                    let Some(chunk) = chunks.get(grant.unit.index as usize) else {
+                        errors.fetch_add(1, Ordering::Relaxed);
+                        continue;
+                    };
+                    let t = Instant::now();
+                    let up = client.put_bytes_as(
+                        &format!("/v1/jobs/{job_id}/units/{}", grant.unit.index),
+                        chunk,
+                        Some(name.as_str()),
+                    );
+                    lat.upload.push(t.elapsed());
+                    match up {
+                        Ok(a) if a.status == 200 => {
+                            if serde_json::from_slice::<UploadReply>(&a.body).map(|r| r.status).ok()
+                                == Some(UploadStatus::Merged)
+                            {
+                                merged.fetch_add(1, Ordering::Relaxed);
+                            }
+                        }
+                        _ => {
+                            errors.fetch_add(1, Ordering::Relaxed);
+                        }
+                    }
+                }
+                lat
+            })
+        })
+        .collect::<Result<_, _>>()?;
+
+    let mut rss_samples = vec![(0.0, rss_start)];
+    while threads.iter().any(|t| !t.is_finished()) {
+        std::thread::sleep(Duration::from_millis(250));
+        rss_samples.push((t0.elapsed().as_secs_f64(), rss_kib(pid)));
+    }
+    stop.store(true, Ordering::Relaxed);
+    let mut all = Latencies::default();
+    for t in threads {
+        let l = t.join().expect("worker thread");
+        all.lease.extend(l.lease);
+        all.heartbeat.extend(l.heartbeat);
+        all.upload.extend(l.upload);
+    }
+    let secs = t0.elapsed().as_secs_f64();
+    let rss_end = rss_kib(pid);
+    let rss_mid = rss_samples[rss_samples.len() / 2].1;
+    let rss_peak = rss_samples.iter().map(|s| s.1).max().unwrap_or(0);
+    let status: serde_json::Value = serde_json::from_slice(&client.get(&format!("/v1/jobs/{job_id}"))?.body)?;
+    let leases = granted.load(Ordering::Relaxed);
+    let requests = all.lease.len() + all.heartbeat.len() + all.upload.len();
+    println!("{workers} simulated workers, {secs:.1} s, coordinator pid {pid}");
+    println!(
+        "leases granted {leases} ({:.0}/s); requests served {requests} ({:.0}/s); client-side errors {}",
+        leases as f64 / secs,
+        requests as f64 / secs,
+        errors.load(Ordering::Relaxed)
+    );
+    for (kind, v) in [("lease", &mut all.lease), ("heartbeat", &mut all.heartbeat), ("upload", &mut all.upload)] {
+        println!("{kind:>9}: n={:<7} p50 {:>7.2} ms  p99 {:>7.2} ms", v.len(), percentile(v, 0.5), percentile(v, 0.99));
+    }
+    println!(
+        "coordinator RSS: start {:.1} MiB, middle {:.1} MiB, end {:.1} MiB, peak of {} samples {:.1} MiB",
+        rss_start as f64 / 1024.0,
+        rss_mid as f64 / 1024.0,
+        rss_end as f64 / 1024.0,
+        rss_samples.len(),
+        rss_peak as f64 / 1024.0
+    );
+    let done = status["units_done"].as_u64().unwrap_or(0);
+    println!("uploads answered merged: {}; coordinator units_done: {done}", merged.load(Ordering::Relaxed));
+    anyhow::ensure!(done == merged.load(Ordering::Relaxed), "the coordinator lost or double-counted uploads");
+    drop(coordinator);
+    let _ = std::fs::remove_dir_all(&data);
+    Ok(())
+}
