@@ -264,9 +264,14 @@ async fn acquire_lease(
     Ok(StatusCode::NO_CONTENT.into_response())
 }
 
+/// The body (`{}`) is read even though it carries nothing: a request body
+/// left unread makes hyper close the connection after the answer, and a
+/// client that reuses it for its next request (the upload) gets "peer
+/// disconnected" (the load generator saw ~0.04 % of uploads fail so).
 async fn heartbeat(
     State(state): State<AppState>,
     Path(lease): Path<String>,
+    _body: Bytes,
 ) -> Result<Json<serde_json::Value>, ApiError> {
     let mut leases = state.leases.lock().expect("lock");
     if leases.heartbeat(&lease, Instant::now()) {

@@ -269,3 +269,58 @@ fn preview_exists_after_the_first_merge() {
     assert!(brightness(16, 0) > 0, "the merged tile is black");
     assert_eq!(brightness(0, 0), 0, "an unmerged tile is lit");
 }
+
+/// A heartbeat's body arriving after its headers (as a client that writes
+/// them separately may send it) is read before the answer, so the
+/// keep-alive connection stays usable for the next request. Found by the
+/// load generator: with the body unread, hyper closed the connection and
+/// ~0.04 % of the uploads that reused it failed with "peer disconnected".
+#[test]
+fn heartbeat_keeps_the_connection_alive_for_the_next_request() {
+    use std::io::{Read, Write};
+    let s = TestServer::start("http-keepalive", ServerConfig::default());
+    let addr = s.base.trim_start_matches("http://");
+    let mut stream = std::net::TcpStream::connect(addr).expect("connect");
+    stream.set_read_timeout(Some(std::time::Duration::from_secs(10))).expect("timeout");
+    let read_head = |stream: &mut std::net::TcpStream| {
+        let mut answer = Vec::new();
+        let mut buf = [0u8; 4096];
+        while !answer.windows(4).any(|w| w == b"\r\n\r\n") {
+            let n = stream.read(&mut buf).unwrap_or(0);
+            if n == 0 {
+                return None;
+            }
+            answer.extend_from_slice(&buf[..n]);
+        }
+        // Consume the (small) body too: our answers here carry Content-Length.
+        let text = String::from_utf8_lossy(&answer).into_owned();
+        let head_len = text.find("\r\n\r\n").expect("head") + 4;
+        let len: usize = text
+            .lines()
+            .find_map(|l| l.to_ascii_lowercase().strip_prefix("content-length:").map(|v| v.trim().to_string()))
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(0);
+        let mut have = answer.len() - head_len;
+        while have < len {
+            let n = stream.read(&mut buf).unwrap_or(0);
+            if n == 0 {
+                return None;
+            }
+            have += n;
+        }
+        Some(text)
+    };
+    write!(
+        stream,
+        "POST /v1/leases/no-such-lease/heartbeat HTTP/1.1\r\nHost: {addr}\r\nContent-Type: application/json\r\nContent-Length: 2\r\n\r\n"
+    )
+    .expect("write head");
+    stream.flush().expect("flush");
+    std::thread::sleep(std::time::Duration::from_millis(200));
+    stream.write_all(b"{}").expect("write body");
+    let first = read_head(&mut stream).expect("an answer to the heartbeat");
+    assert!(first.starts_with("HTTP/1.1 404"), "{first}");
+    write!(stream, "GET /healthz HTTP/1.1\r\nHost: {addr}\r\n\r\n").expect("second request");
+    let second = read_head(&mut stream).expect("the connection was closed after the heartbeat");
+    assert!(second.starts_with("HTTP/1.1 200"), "{second}");
+}
