@@ -20,12 +20,22 @@ use lux_common::chunk::{ChunkInfo, encode_chunk};
 use lux_common::histogram::TileHistogram;
 use lux_common::job::JobSpec;
 use lux_common::wire::{LeaseGrant, LeaseRequest, UploadReply, UploadStatus};
-use lux_worker::client::{Client, error_text};
+use lux_worker::client::{Answer, Client, error_text};
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
+
+/// Records an unexpected answer (the first few are printed at the end).
+fn note_error(errors: &Mutex<Vec<String>>, t0: Instant, kind: &str, answer: &Result<Answer, ureq::Error>) {
+    let at = t0.elapsed().as_secs_f64();
+    let text = match answer {
+        Ok(a) => format!("{at:.1} s: {kind}: HTTP {}: {}", a.status, error_text(a)),
+        Err(e) => format!("{at:.1} s: {kind}: {e}"),
+    };
+    errors.lock().expect("lock").push(text);
+}
 
 #[derive(Debug, Default)]
 struct Latencies {
@@ -43,14 +53,20 @@ impl Drop for Coordinator {
     }
 }
 
-fn rss_kib(pid: u32) -> u64 {
+/// A number field of /proc/PID/status (`VmRSS` in KiB, `Threads`).
+fn proc_status(pid: u32, field: &str) -> u64 {
+    let prefix = format!("{field}:");
     std::fs::read_to_string(format!("/proc/{pid}/status"))
         .ok()
         .and_then(|s| {
-            s.lines().find_map(|l| l.strip_prefix("VmRSS:").map(|v| v.trim().trim_end_matches(" kB").to_string()))
+            s.lines().find_map(|l| l.strip_prefix(&prefix).map(|v| v.trim().trim_end_matches(" kB").to_string()))
         })
         .and_then(|v| v.trim().parse().ok())
         .unwrap_or(0)
+}
+
+fn rss_kib(pid: u32) -> u64 {
+    proc_status(pid, "VmRSS")
 }
 
 fn percentile(v: &mut [Duration], p: f64) -> f64 {
@@ -120,7 +136,7 @@ fn main() -> anyhow::Result<()> {
     let stop = Arc::new(AtomicBool::new(false));
     let granted = Arc::new(AtomicU64::new(0));
     let merged = Arc::new(AtomicU64::new(0));
-    let errors = Arc::new(AtomicU64::new(0));
+    let errors = Arc::new(Mutex::new(Vec::<String>::new()));
     let deadline = Instant::now() + Duration::from_secs_f64(seconds);
     let t0 = Instant::now();
     let threads: Vec<_> = (0..workers)
@@ -141,8 +157,8 @@ fn main() -> anyhow::Result<()> {
                     let grant: LeaseGrant = match a {
                         Ok(a) if a.status == 200 => serde_json::from_slice(&a.body).expect("grant"),
                         Ok(a) if a.status == 204 => break,
-                        _ => {
-                            errors.fetch_add(1, Ordering::Relaxed);
+                        other => {
+                            note_error(&errors, t0, "lease", &other);
                             continue;
                         }
                     };
@@ -152,10 +168,13 @@ fn main() -> anyhow::Result<()> {
                         client.post_json(&format!("/v1/leases/{}/heartbeat", grant.lease_id), &serde_json::json!({}));
                     lat.heartbeat.push(t.elapsed());
                     if !matches!(hb, Ok(ref a) if a.status == 200) {
-                        errors.fetch_add(1, Ordering::Relaxed);
+                        note_error(&errors, t0, "heartbeat", &hb);
                     }
                     let Some(chunk) = chunks.get(grant.unit.index as usize) else {
-                        errors.fetch_add(1, Ordering::Relaxed);
+                        errors
+                            .lock()
+                            .expect("lock")
+                            .push(format!("no precomputed chunk for unit {}", grant.unit.index));
                         continue;
                     };
                     let t = Instant::now();
@@ -166,16 +185,14 @@ fn main() -> anyhow::Result<()> {
                     );
                     lat.upload.push(t.elapsed());
                     match up {
-                        Ok(a) if a.status == 200 => {
+                        Ok(ref a) if a.status == 200 => {
                             if serde_json::from_slice::<UploadReply>(&a.body).map(|r| r.status).ok()
                                 == Some(UploadStatus::Merged)
                             {
                                 merged.fetch_add(1, Ordering::Relaxed);
                             }
                         }
-                        _ => {
-                            errors.fetch_add(1, Ordering::Relaxed);
-                        }
+                        other => note_error(&errors, t0, "upload", &other),
                     }
                 }
                 lat
@@ -184,9 +201,11 @@ fn main() -> anyhow::Result<()> {
         .collect::<Result<_, _>>()?;
 
     let mut rss_samples = vec![(0.0, rss_start)];
+    let mut max_threads = proc_status(pid, "Threads");
     while threads.iter().any(|t| !t.is_finished()) {
         std::thread::sleep(Duration::from_millis(250));
         rss_samples.push((t0.elapsed().as_secs_f64(), rss_kib(pid)));
+        max_threads = max_threads.max(proc_status(pid, "Threads"));
     }
     stop.store(true, Ordering::Relaxed);
     let mut all = Latencies::default();
@@ -198,29 +217,36 @@ fn main() -> anyhow::Result<()> {
     }
     let secs = t0.elapsed().as_secs_f64();
     let rss_end = rss_kib(pid);
-    let rss_mid = rss_samples[rss_samples.len() / 2].1;
+    let rss_at = |f: f64| rss_samples[((rss_samples.len() - 1) as f64 * f) as usize].1 as f64 / 1024.0;
     let rss_peak = rss_samples.iter().map(|s| s.1).max().unwrap_or(0);
     let status: serde_json::Value = serde_json::from_slice(&client.get(&format!("/v1/jobs/{job_id}"))?.body)?;
     let leases = granted.load(Ordering::Relaxed);
     let requests = all.lease.len() + all.heartbeat.len() + all.upload.len();
     println!("{workers} simulated workers, {secs:.1} s, coordinator pid {pid}");
+    let errors = errors.lock().expect("lock");
     println!(
-        "leases granted {leases} ({:.0}/s); requests served {requests} ({:.0}/s); client-side errors {}",
+        "leases granted {leases} ({:.0}/s); requests served {requests} ({:.0}/s); unexpected answers {}",
         leases as f64 / secs,
         requests as f64 / secs,
-        errors.load(Ordering::Relaxed)
+        errors.len()
     );
+    for e in errors.iter().take(8) {
+        println!("  {e}");
+    }
     for (kind, v) in [("lease", &mut all.lease), ("heartbeat", &mut all.heartbeat), ("upload", &mut all.upload)] {
         println!("{kind:>9}: n={:<7} p50 {:>7.2} ms  p99 {:>7.2} ms", v.len(), percentile(v, 0.5), percentile(v, 0.99));
     }
     println!(
-        "coordinator RSS: start {:.1} MiB, middle {:.1} MiB, end {:.1} MiB, peak of {} samples {:.1} MiB",
+        "coordinator RSS: start {:.1} MiB, 25% {:.1}, middle {:.1}, 75% {:.1}, end {:.1} MiB; peak of {} samples {:.1} MiB",
         rss_start as f64 / 1024.0,
-        rss_mid as f64 / 1024.0,
+        rss_at(0.25),
+        rss_at(0.5),
+        rss_at(0.75),
         rss_end as f64 / 1024.0,
         rss_samples.len(),
         rss_peak as f64 / 1024.0
     );
+    println!("coordinator threads: at most {max_threads} (tokio workers + blocking ingest threads, capped at 512)");
     let done = status["units_done"].as_u64().unwrap_or(0);
     println!("uploads answered merged: {}; coordinator units_done: {done}", merged.load(Ordering::Relaxed));
     anyhow::ensure!(done == merged.load(Ordering::Relaxed), "the coordinator lost or double-counted uploads");
