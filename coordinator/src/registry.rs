@@ -304,7 +304,7 @@ mod tests {
     }
 
     #[test]
-    fn queue_order_survives_a_reopen_within_one_millisecond() {
+    fn queue_order_survives_a_reopen_when_jobs_share_a_millisecond() {
         let dir = std::env::temp_dir().join(format!("lux-registry-order-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         let registry = Registry::open(Store::open(&dir).expect("store")).expect("registry");
@@ -315,6 +315,15 @@ mod tests {
                 registry.create(&spec).expect("job").0.store.job.id.clone()
             })
             .collect();
+        // Make every job share one creation millisecond (fast disks do), so
+        // only the recorded queue position can keep the order.
+        for id in &ids {
+            let path = dir.join("jobs").join(id).join("job.json");
+            let mut record: serde_json::Value =
+                serde_json::from_slice(&std::fs::read(&path).expect("record")).expect("json");
+            record["created_unix_ms"] = 1.into();
+            std::fs::write(&path, serde_json::to_vec(&record).expect("json")).expect("write");
+        }
         let reopened = Registry::open(Store::open(&dir).expect("store")).expect("registry");
         let order: Vec<String> = reopened.list().iter().map(|j| j.store.job.id.clone()).collect();
         assert_eq!(order, ids);
