@@ -338,7 +338,11 @@ fn full_disk_pauses_the_job_and_it_resumes_when_space_is_freed() {
     drop(worker.take());
     let before = crate::cluster::snapshot_dir(&data);
     let merged = merged_units(&data, &job);
-    let missing = (0..96).find(|u| !merged.contains(u)).expect("a missing unit");
+    // A missing unit whose tile already has an accumulator, so the refused
+    // write is a replacement: the old file must survive it whole.
+    let missing = (0..96u32).find(|u| !merged.contains(u) && merged.contains(&(u % 12))).expect("a missing unit");
+    let existing = data.join("jobs").join(&job).join("acc").join("s00000").join(format!("t{:06}.acc", missing % 12));
+    assert!(existing.exists(), "{} should exist", existing.display());
     let spec: JobSpec =
         serde_json::from_slice(&c.get(&format!("/v1/jobs/{job}/spec")).expect("spec").body).expect("json");
     let unit = spec.validate().expect("valid").units()[missing as usize];
