@@ -341,16 +341,16 @@ async fn upload_chunk(
     Ok(Json(UploadReply { status }))
 }
 
-/// Counts a rejected chunk against the worker that sent it (named by
-/// [`WORKER_HEADER`], else the holder of the unit's lease); blocks it for
-/// the job after `max_failures`.
+/// Counts a rejected chunk against the worker that sent it, named by
+/// [`WORKER_HEADER`]; blocks it for the job after `max_failures`. An upload
+/// that names no worker is not counted: the unit's lease holder may not be
+/// the one who sent it, and must not be blamed for another's request.
 fn note_bad_chunk(state: &AppState, job: &str, unit: u32, headers: &axum::http::HeaderMap, reason: &str) {
-    let mut leases = state.leases.lock().expect("lock");
     let named = headers.get(WORKER_HEADER).and_then(|v| v.to_str().ok()).filter(|w| !w.is_empty() && w.len() <= 256);
-    let Some(worker) = named.map(str::to_string).or_else(|| leases.holder(job, unit).map(str::to_string)) else {
+    let Some(worker) = named else {
         return;
     };
-    if leases.record_failure(job, unit, &worker, reason) {
+    if state.leases.lock().expect("lock").record_failure(job, unit, worker, reason) {
         tracing::warn!(job, worker = %worker, "worker blocked for this job after repeated rejected uploads");
     }
 }
