@@ -2,6 +2,8 @@
 
 mod cluster;
 mod deploy;
+mod faults;
 mod http;
+mod load;
 mod local_render;
 mod support;
