@@ -3,7 +3,7 @@
 //!
 //! The pieces, in the order light meets them: a validated [`scene::Scene`]
 //! (shapes, materials, camera), render [`settings::RenderSettings`] (time
-//! bins, pulse, estimator), a deterministic [`sampler::SampleStream`] per
+//! bins, pulse, estimator, sampler), a deterministic [`sampler::SampleStream`] per
 //! (seed, pixel, sample), the path [`integrator`], the per-tile
 //! [`histogram::TileHistogram`] it deposits into, and the
 //! [`chunk`] codec that carries a histogram as an OpenEXR file.

@@ -116,7 +116,7 @@ fn trace_pixel(
     let pixel_index = y as u64 * settings.width() as u64 + x as u64;
     let mut dropped = 0;
     for sample in unit.samples.start..unit.samples.end() {
-        let mut stream = SampleStream::new(settings.seed(), pixel_index, sample);
+        let mut stream = SampleStream::with_sampler(settings.sampler(), settings.seed(), pixel_index, sample);
         let jitter = stream.next_2d();
         let ray = camera.ray((x as f64 + jitter.x) / w, (y as f64 + jitter.y) / h);
         dropped += trace_path(scene, ray, &mut stream, settings.path(), &mut deposit).dropped as u64;

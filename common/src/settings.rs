@@ -2,6 +2,7 @@
 
 use crate::integrator::{Estimator, PathSettings};
 use crate::pulse::{Pulse, TimeBins};
+use crate::sampler::Sampler;
 use serde::{Deserialize, Serialize};
 
 /// A settings field that failed validation: `field: reason`.
@@ -49,6 +50,11 @@ pub struct RenderSettingsSpec {
     /// so it is applied by [`crate::job::JobSpec::validate`].
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub auto_window: bool,
+    /// Which numbers the camera samples draw (independent or Owen-scrambled
+    /// Sobol). Left out of the JSON when it is the default, so the ids of
+    /// jobs written before the choice existed do not change.
+    #[serde(default, skip_serializing_if = "Sampler::is_default")]
+    pub sampler: Sampler,
 }
 
 impl Default for RenderSettingsSpec {
@@ -66,6 +72,7 @@ impl Default for RenderSettingsSpec {
             max_depth: 8,
             seed: 1,
             auto_window: false,
+            sampler: Sampler::default(),
         }
     }
 }
@@ -174,6 +181,9 @@ impl RenderSettings {
     pub fn path(&self) -> &PathSettings {
         &self.path
     }
+    pub fn sampler(&self) -> Sampler {
+        self.spec.sampler
+    }
 }
 
 #[cfg(test)]
@@ -224,5 +234,19 @@ mod tests {
         assert!(e.to_string().contains("widht"), "{e}");
         let ok: RenderSettingsSpec = serde_json::from_str(r#"{"width": 10, "estimator": "brute"}"#).expect("ok");
         assert_eq!(ok.estimator, Estimator::Brute);
+    }
+
+    /// The sampler defaults to independent, is not written when default (so
+    /// older job ids stay), and a bad name is named.
+    #[test]
+    fn sampler_is_optional_in_json() {
+        let spec: RenderSettingsSpec = serde_json::from_str(r#"{"width": 10}"#).expect("ok");
+        assert_eq!(spec.sampler, Sampler::Independent);
+        assert!(!serde_json::to_string(&spec).expect("json").contains("sampler"));
+        let sobol: RenderSettingsSpec = serde_json::from_str(r#"{"sampler": "sobol"}"#).expect("ok");
+        assert_eq!(sobol.validate().expect("valid").sampler(), Sampler::Sobol);
+        assert!(serde_json::to_string(&sobol).expect("json").contains(r#""sampler":"sobol""#));
+        let e = serde_json::from_str::<RenderSettingsSpec>(r#"{"sampler": "halton"}"#).expect_err("bad");
+        assert!(e.to_string().contains("halton"), "{e}");
     }
 }

@@ -6,6 +6,7 @@ use lux_common::chunk::{ChunkInfo, encode_chunk};
 use lux_common::histogram::TileHistogram;
 use lux_common::job::{SampleRange, TileRect, Unit};
 use lux_common::render::render_unit;
+use lux_common::sampler::Sampler;
 use lux_common::scene::Scene;
 use lux_common::settings::{RenderSettings, RenderSettingsSpec};
 
@@ -24,12 +25,28 @@ const TILE: TileRect = TileRect { x0: 16, y0: 8, width: 32, height: 24 };
 /// larger sum, so 1e-12 relative is a wide margin.
 #[test]
 fn one_batch_equals_four_summed() {
+    one_batch_equals_four_summed_with(&small());
+}
+
+/// The same with the Sobol sampler: its points are a function of the
+/// sample's global index, not of the batch it is traced in.
+#[test]
+fn one_batch_equals_four_summed_with_sobol() {
+    one_batch_equals_four_summed_with(&settings(RenderSettingsSpec {
+        width: 80,
+        height: 60,
+        spp: 64,
+        sampler: Sampler::Sobol,
+        ..Default::default()
+    }));
+}
+
+fn one_batch_equals_four_summed_with(s: &RenderSettings) {
     let scene = Scene::gilded_room();
-    let s = small();
-    let whole = render_unit(&scene, &s, &unit(TILE, 0, 64)).expect("render");
+    let whole = render_unit(&scene, s, &unit(TILE, 0, 64)).expect("render");
     let mut summed = TileHistogram::new(TILE, s.bins().count());
     for b in 0..4 {
-        summed.accumulate(&render_unit(&scene, &s, &unit(TILE, b * 16, 16)).expect("render"));
+        summed.accumulate(&render_unit(&scene, s, &unit(TILE, b * 16, 16)).expect("render"));
     }
     let mut nonzero = 0;
     for (a, b) in whole.data().iter().zip(summed.data()) {

@@ -6,4 +6,5 @@ mod determinism;
 mod estimators;
 mod extremes;
 mod physics;
+mod samplers;
 mod support;
