@@ -2,6 +2,7 @@
 
 pub mod accumulator;
 pub mod api_error;
+pub mod bench;
 pub mod finalize;
 pub mod job;
 pub mod leases;

@@ -3,8 +3,10 @@
 use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
 use lux_common::integrator::Estimator;
+use lux_common::sampler::Sampler;
 use lux_common::scene::{SceneSpec, gilded_room_spec};
 use lux_common::settings::{PulseShape, RenderSettingsSpec};
+use lux_coordinator::bench::{AccuracyOptions, Sweep, markdown, run_accuracy};
 use lux_coordinator::finalize::ExrPrecision;
 use lux_coordinator::job::JobSpec;
 use lux_coordinator::local::{LocalOptions, render_local};
@@ -70,6 +72,79 @@ enum Command {
     },
     /// Run a render worker (the same loop as `lux-worker`).
     Worker(WorkerArgs),
+    /// Benchmarks.
+    #[command(subcommand)]
+    Bench(BenchCommand),
+}
+
+#[derive(Debug, Subcommand)]
+enum BenchCommand {
+    /// Error against a cached high-sample reference versus wall time: spp per
+    /// estimator and sampler, bin width and pulse σ at a fixed budget. Writes
+    /// OUT/accuracy.csv and OUT/accuracy.png and prints a markdown table.
+    Accuracy(AccuracyArgs),
+}
+
+#[derive(Debug, Clone, Args)]
+struct AccuracyArgs {
+    /// Image width, pixels.
+    #[arg(long, env = "LUX_BENCH_WIDTH", default_value_t = 64)]
+    width: u32,
+    /// Image height, pixels.
+    #[arg(long, env = "LUX_BENCH_HEIGHT", default_value_t = 48)]
+    height: u32,
+    /// The spp sweep runs 1, 2, 4, … up to this power of 2.
+    #[arg(long = "max-spp", env = "LUX_BENCH_MAX_SPP", default_value_t = 1024)]
+    max_spp: u64,
+    /// Samples per pixel of the spp sweep's reference (NEE, independent sampler).
+    #[arg(long = "reference-spp", env = "LUX_BENCH_REFERENCE_SPP", default_value_t = 16384)]
+    reference_spp: u64,
+    /// Estimators of the spp sweep.
+    #[arg(long, env = "LUX_BENCH_ESTIMATORS", value_enum, value_delimiter = ',', default_value = "brute,nee")]
+    estimators: Vec<EstimatorArg>,
+    /// Samplers of every sweep.
+    #[arg(long, env = "LUX_BENCH_SAMPLERS", value_enum, value_delimiter = ',', default_value = "independent,sobol")]
+    samplers: Vec<SamplerArg>,
+    /// Which sweeps to run.
+    #[arg(long, env = "LUX_BENCH_SWEEPS", value_enum, value_delimiter = ',', default_value = "spp,dt,sigma")]
+    sweeps: Vec<SweepArg>,
+    /// Bin widths of the dt sweep, ps (each covers the same window: 200 bins × 40 ps).
+    #[arg(long = "dt-ps", env = "LUX_BENCH_DT_PS", value_delimiter = ',', default_value = "10,20,40,80,160")]
+    dt_ps: Vec<f64>,
+    /// Pulse σ of the σ sweep, ps (0: a delta pulse).
+    #[arg(long = "sigma-ps", env = "LUX_BENCH_SIGMA_PS", value_delimiter = ',', default_value = "0,12.5,25,50,100")]
+    sigma_ps: Vec<f64>,
+    /// Samples per pixel of each dt and σ run (the fixed budget).
+    #[arg(long = "budget-spp", env = "LUX_BENCH_BUDGET_SPP", default_value_t = 64)]
+    budget_spp: u64,
+    /// Samples per pixel of each dt and σ reference.
+    #[arg(long = "sweep-reference-spp", env = "LUX_BENCH_SWEEP_REFERENCE_SPP", default_value_t = 4096)]
+    sweep_reference_spp: u64,
+    /// Seed of the runs (references use their own).
+    #[arg(long, env = "LUX_SEED", default_value_t = 1)]
+    seed: u64,
+    /// Where references are cached (keyed by a hash of their settings).
+    #[arg(long, env = "LUX_BENCH_CACHE", default_value = "target/bench-accuracy/cache")]
+    cache: PathBuf,
+    /// Where accuracy.csv and accuracy.png go.
+    #[arg(long, env = "LUX_OUT", default_value = "target/bench-accuracy")]
+    out: PathBuf,
+    /// Repeat each run until it has taken this long in all (at most 3 times); its time is the fastest repeat.
+    #[arg(long = "min-run-s", env = "LUX_BENCH_MIN_RUN_S", default_value_t = 0.5)]
+    min_run_s: f64,
+    /// Worker threads (default: all cores).
+    #[arg(long, env = "LUX_THREADS")]
+    threads: Option<usize>,
+    /// Do not run scripts/plot_bench_accuracy.py after the sweeps.
+    #[arg(long = "no-plot", env = "LUX_BENCH_NO_PLOT")]
+    no_plot: bool,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum SweepArg {
+    Spp,
+    Dt,
+    Sigma,
 }
 
 #[derive(Debug, Clone, Args)]
@@ -156,6 +231,9 @@ struct JobArgs {
     /// possible arrival; the window's end stays).
     #[arg(long = "auto-window", env = "LUX_AUTO_WINDOW")]
     auto_window: bool,
+    /// Sample sequence: independent random numbers, or Owen-scrambled Sobol points.
+    #[arg(long, env = "LUX_SAMPLER", value_enum, default_value = "independent")]
+    sampler: SamplerArg,
 }
 
 #[derive(Debug, Clone, Args)]
@@ -195,6 +273,30 @@ enum EstimatorArg {
     Brute,
 }
 
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum SamplerArg {
+    Independent,
+    Sobol,
+}
+
+impl From<EstimatorArg> for Estimator {
+    fn from(arg: EstimatorArg) -> Estimator {
+        match arg {
+            EstimatorArg::Nee => Estimator::Nee,
+            EstimatorArg::Brute => Estimator::Brute,
+        }
+    }
+}
+
+impl From<SamplerArg> for Sampler {
+    fn from(arg: SamplerArg) -> Sampler {
+        match arg {
+            SamplerArg::Independent => Sampler::Independent,
+            SamplerArg::Sobol => Sampler::Sobol,
+        }
+    }
+}
+
 impl JobArgs {
     fn to_spec(&self) -> anyhow::Result<JobSpec> {
         let scene = match &self.scene {
@@ -219,13 +321,11 @@ impl JobArgs {
                 PulseArg::Delta => PulseShape::Delta,
                 PulseArg::Box => PulseShape::Box,
             },
-            estimator: match self.estimator {
-                EstimatorArg::Nee => Estimator::Nee,
-                EstimatorArg::Brute => Estimator::Brute,
-            },
+            estimator: self.estimator.into(),
             max_depth: self.max_depth,
             seed: self.seed,
             auto_window: self.auto_window,
+            sampler: self.sampler.into(),
         };
         let spec = JobSpec { scene, settings, tile: self.tile, batch_spp: self.batch_spp };
         spec.validate().map_err(|e| anyhow::anyhow!("invalid job: {e}"))?;
@@ -264,6 +364,7 @@ fn main() -> anyhow::Result<()> {
             Ok(())
         }
         Some(Command::Worker(args)) => run_worker(&args),
+        Some(Command::Bench(BenchCommand::Accuracy(args))) => bench_accuracy(&args),
     }
 }
 
@@ -411,6 +512,66 @@ fn render(args: &RenderArgs) -> anyhow::Result<()> {
         Some(v) => eprintln!("  video: {}", v.display()),
         None if args.no_video => {}
         None => eprintln!("  no ffmpeg on PATH; to make the video run in {out}:\n    {}", summary.report.video_command),
+    }
+    Ok(())
+}
+
+fn bench_accuracy(args: &AccuracyArgs) -> anyhow::Result<()> {
+    if let Some(n) = args.threads {
+        rayon::ThreadPoolBuilder::new().num_threads(n).build_global().context("starting the thread pool")?;
+    }
+    let options = AccuracyOptions {
+        width: args.width,
+        height: args.height,
+        max_spp: args.max_spp,
+        reference_spp: args.reference_spp,
+        estimators: args.estimators.iter().map(|&e| e.into()).collect(),
+        samplers: args.samplers.iter().map(|&s| s.into()).collect(),
+        sweeps: args
+            .sweeps
+            .iter()
+            .map(|s| match s {
+                SweepArg::Spp => Sweep::Spp,
+                SweepArg::Dt => Sweep::Dt,
+                SweepArg::Sigma => Sweep::Sigma,
+            })
+            .collect(),
+        dt_ps: args.dt_ps.clone(),
+        sigma_ps: args.sigma_ps.clone(),
+        budget_spp: args.budget_spp,
+        sweep_reference_spp: args.sweep_reference_spp,
+        seed: args.seed,
+        cache: args.cache.clone(),
+        out: args.out.clone(),
+        min_run_s: args.min_run_s,
+        ..AccuracyOptions::default()
+    };
+    let report = run_accuracy(&options, &mut |line| eprintln!("{line}")).context("lux bench accuracy")?;
+    println!("{}", markdown(&report));
+    eprintln!("wrote {}", report.csv.display());
+    let png = args.out.join("accuracy.png");
+    let script =
+        ["scripts/plot_bench_accuracy.py", concat!(env!("CARGO_MANIFEST_DIR"), "/../scripts/plot_bench_accuracy.py")]
+            .into_iter()
+            .map(PathBuf::from)
+            .find(|p| p.exists());
+    let command =
+        |script: &std::path::Path| format!("python3 {} {} {}", script.display(), report.csv.display(), png.display());
+    if args.no_plot {
+        return Ok(());
+    }
+    match script {
+        None => eprintln!("plot: scripts/plot_bench_accuracy.py not found (run from the repository root)"),
+        Some(script) => {
+            let status = std::process::Command::new("python3").arg(&script).arg(&report.csv).arg(&png).status();
+            match status {
+                Ok(s) if s.success() => eprintln!("wrote {}", png.display()),
+                _ => eprintln!(
+                    "plot: the script failed (it needs matplotlib: pip install matplotlib); run it again with\n    {}",
+                    command(&script)
+                ),
+            }
+        }
     }
     Ok(())
 }
