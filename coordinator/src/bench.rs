@@ -104,10 +104,9 @@ pub struct AccuracyOptions {
     pub cache: PathBuf,
     /// Where the CSV (and the plot) go.
     pub out: PathBuf,
-    /// Each run is repeated until it has taken this long in all (at most
-    /// `max_repeats` times); the fastest repeat is its wall time.
-    pub min_run_s: f64,
-    pub max_repeats: u32,
+    /// Every run is timed this many times, round-robin over all runs; its
+    /// wall time is the fastest.
+    pub rounds: u32,
     /// The base settings (bins, dt, t0, σ, pulse, depth); size, spp, seed,
     /// estimator and sampler are set per run.
     pub base: RenderSettingsSpec,
@@ -132,8 +131,7 @@ impl Default for AccuracyOptions {
             reference_seed: 0x5eed_0000_7e7e,
             cache: PathBuf::from("target/bench-accuracy/cache"),
             out: PathBuf::from("target/bench-accuracy"),
-            min_run_s: 0.5,
-            max_repeats: 3,
+            rounds: 3,
             base: RenderSettingsSpec::default(),
         }
     }
@@ -149,10 +147,11 @@ pub struct RunRecord {
     pub bins: u32,
     pub dt_ps: f64,
     pub sigma_ps: f64,
-    /// Fastest repeat of the render, seconds.
+    /// Fastest round of the render, seconds.
     pub wall_s: f64,
-    /// Process CPU time of that repeat (all threads), when /proc says.
+    /// Process CPU time of that round (all threads), when /proc says.
     pub cpu_s: Option<f64>,
+    /// Rounds timed.
     pub repeats: u32,
     pub paths_per_s: f64,
     pub volume_rel_rmse: f64,
@@ -336,8 +335,8 @@ impl AccuracyOptions {
         if self.sweeps.contains(&Sweep::Sigma) && self.sigma_ps.iter().any(|s| !(s.is_finite() && *s >= 0.0)) {
             return bad(format!("--sigma-ps values must be ≥ 0, got {:?}", self.sigma_ps));
         }
-        if !(self.min_run_s.is_finite() && self.min_run_s >= 0.0) || self.max_repeats == 0 {
-            return bad("--min-run-s must be ≥ 0 and --max-repeats ≥ 1".into());
+        if self.rounds == 0 {
+            return bad("--rounds must be ≥ 1".into());
         }
         Ok(())
     }
@@ -593,43 +592,70 @@ fn process_cpu_s() -> Option<f64> {
     Some((utime + stime) / 100.0)
 }
 
-/// Renders `settings` (full frame, all samples), timing the fastest of the repeats.
-fn timed_render(
-    settings: &RenderSettingsSpec,
-    options: &AccuracyOptions,
-) -> Result<(TileHistogram, f64, Option<f64>, u32), BenchError> {
+/// One timed render of `settings` (full frame, all samples): the sums, wall seconds and CPU seconds.
+fn timed_render(settings: &RenderSettingsSpec) -> Result<(TileHistogram, f64, Option<f64>), BenchError> {
     let job = JobSpec { scene: gilded_room_spec(), settings: settings.clone(), tile: 64, batch_spp: None };
     let valid = job.validate()?;
     let unit = full_frame_unit(&valid, SampleRange { start: 0, count: settings.spp });
-    let (mut best, mut best_cpu, mut total, mut repeats) = (f64::INFINITY, None, 0.0, 0);
-    let mut hist = None;
-    while repeats < options.max_repeats && (repeats == 0 || total < options.min_run_s) {
-        let cpu_before = process_cpu_s();
-        let started = Instant::now();
-        let h = render_unit(&valid.scene, &valid.settings, &unit)?;
-        let wall = started.elapsed().as_secs_f64();
-        let cpu = cpu_before.zip(process_cpu_s()).map(|(a, b)| b - a);
-        total += wall;
-        repeats += 1;
-        if wall < best {
-            best = wall;
-            best_cpu = cpu;
-        }
-        hist = Some(h);
-    }
-    Ok((hist.expect("at least one repeat"), best, best_cpu, repeats))
+    let cpu_before = process_cpu_s();
+    let started = Instant::now();
+    let hist = render_unit(&valid.scene, &valid.settings, &unit)?;
+    let wall = started.elapsed().as_secs_f64();
+    let cpu = cpu_before.zip(process_cpu_s()).map(|(a, b)| b - a);
+    Ok((hist, wall, cpu))
 }
 
-fn run_one(
+/// Runs every configuration once per round, round-robin, so that load from
+/// other processes spreads over all of them; each keeps its fastest round.
+/// Errors do not change between rounds (rendering is deterministic).
+fn run_rounds(
+    configs: &[(Sweep, RenderSettingsSpec, usize)],
+    references: &[Reference],
+    rounds: u32,
+    log: &mut dyn FnMut(&str),
+) -> Result<Vec<RunRecord>, BenchError> {
+    let mut best: Vec<Option<RunRecord>> = vec![None; configs.len()];
+    for round in 1..=rounds {
+        for ((sweep, settings, reference), slot) in configs.iter().zip(best.iter_mut()) {
+            let (hist, wall_s, cpu_s) = timed_render(settings)?;
+            match slot {
+                Some(run) => {
+                    run.repeats = round;
+                    if wall_s < run.wall_s {
+                        run.wall_s = wall_s;
+                        run.cpu_s = cpu_s;
+                        run.paths_per_s = paths(settings) / wall_s;
+                    }
+                }
+                None => *slot = Some(record(*sweep, settings, &hist, wall_s, cpu_s, &references[*reference])),
+            }
+        }
+        log(&format!("  round {round} of {rounds}: {} runs", configs.len()));
+    }
+    let runs: Vec<RunRecord> = best.into_iter().flatten().collect();
+    for r in &runs {
+        log(&format!(
+            "  {:<5} {:<5} {:<11} spp {:>5} dt {:>5} ps σ {:>5} ps: {:>8.3} s, volume rel. RMSE {:.4}",
+            r.sweep, r.estimator, r.sampler, r.spp, r.dt_ps, r.sigma_ps, r.wall_s, r.volume_rel_rmse
+        ));
+    }
+    Ok(runs)
+}
+
+fn paths(settings: &RenderSettingsSpec) -> f64 {
+    settings.width as f64 * settings.height as f64 * settings.spp as f64
+}
+
+fn record(
     sweep: Sweep,
     settings: &RenderSettingsSpec,
+    hist: &TileHistogram,
+    wall_s: f64,
+    cpu_s: Option<f64>,
     reference: &Reference,
-    options: &AccuracyOptions,
-) -> Result<RunRecord, BenchError> {
-    let (hist, wall_s, cpu_s, repeats) = timed_render(settings, options)?;
-    let e = errors(&hist, settings.spp, reference, settings);
-    let paths = settings.width as f64 * settings.height as f64 * settings.spp as f64;
-    Ok(RunRecord {
+) -> RunRecord {
+    let e = errors(hist, settings.spp, reference, settings);
+    RunRecord {
         sweep: sweep.name(),
         estimator: estimator_name(settings.estimator),
         sampler: settings.sampler.name(),
@@ -639,8 +665,8 @@ fn run_one(
         sigma_ps: settings.sigma_ps,
         wall_s,
         cpu_s,
-        repeats,
-        paths_per_s: paths / wall_s,
+        repeats: 1,
+        paths_per_s: paths(settings) / wall_s,
         volume_rel_rmse: e.volume_rel_rmse,
         volume_rel_rmse_corrected: e.volume_rel_rmse_corrected,
         steady_rel_rmse: e.steady_rel_rmse,
@@ -653,7 +679,7 @@ fn run_one(
         histogram_bytes: settings.width as u64 * settings.height as u64 * settings.bins as u64 * 3 * 8,
         reference_key: reference.info.key.clone(),
         reference_spp: reference.info.settings.spp,
-    })
+    }
 }
 
 pub fn estimator_name(e: Estimator) -> &'static str {
@@ -667,53 +693,43 @@ pub fn estimator_name(e: Estimator) -> &'static str {
 /// and returns what was measured. `log` receives progress lines.
 pub fn run_accuracy(options: &AccuracyOptions, log: &mut dyn FnMut(&str)) -> Result<AccuracyReport, BenchError> {
     options.check()?;
-    let mut runs = Vec::new();
-    let mut references = Vec::new();
+    let mut references: Vec<Reference> = Vec::new();
+    let mut configs: Vec<(Sweep, RenderSettingsSpec, usize)> = Vec::new();
     if options.sweeps.contains(&Sweep::Spp) {
         let reference_settings =
             options.settings(options.reference_spp, options.reference_seed, Estimator::Nee, Sampler::Independent);
-        let reference = reference(&reference_settings, &options.cache, log)?;
+        let r = reference(&reference_settings, &options.cache, log)?;
         log(&format!(
             "  its own relative noise (volume): {:.4}; {} of {} pixels see the emitter",
-            reference.volume_rel_noise(),
-            reference.sees_emitter.iter().filter(|s| **s).count(),
-            reference.sees_emitter.len()
+            r.volume_rel_noise(),
+            r.sees_emitter.iter().filter(|s| **s).count(),
+            r.sees_emitter.len()
         ));
+        references.push(r);
         for &sampler in &options.samplers {
             for &estimator in &options.estimators {
                 let mut spp = 1;
                 while spp <= options.max_spp {
-                    let run = run_one(
-                        Sweep::Spp,
-                        &options.settings(spp, options.seed, estimator, sampler),
-                        &reference,
-                        options,
-                    )?;
-                    log(&format!(
-                        "  {} {} {spp:>5} spp: {:.3} s, volume rel. RMSE {:.4}",
-                        run.estimator, run.sampler, run.wall_s, run.volume_rel_rmse
-                    ));
-                    runs.push(run);
+                    configs.push((Sweep::Spp, options.settings(spp, options.seed, estimator, sampler), 0));
                     spp *= 2;
                 }
             }
         }
-        references.push(reference.info);
     }
-    let mut budget_runs = Vec::new();
+    let mut budget_bases = Vec::new();
     if options.sweeps.contains(&Sweep::Dt) {
         let span = options.base.dt_ps * options.base.bins as f64;
         for &dt_ps in &options.dt_ps {
             let bins = (span / dt_ps).round() as u32;
-            budget_runs.push((Sweep::Dt, RenderSettingsSpec { dt_ps, bins, ..options.base.clone() }));
+            budget_bases.push((Sweep::Dt, RenderSettingsSpec { dt_ps, bins, ..options.base.clone() }));
         }
     }
     if options.sweeps.contains(&Sweep::Sigma) {
         for &sigma_ps in &options.sigma_ps {
-            budget_runs.push((Sweep::Sigma, RenderSettingsSpec { sigma_ps, ..options.base.clone() }));
+            budget_bases.push((Sweep::Sigma, RenderSettingsSpec { sigma_ps, ..options.base.clone() }));
         }
     }
-    for (sweep, base) in budget_runs {
+    for (sweep, base) in budget_bases {
         let with_base = AccuracyOptions { base, ..options.clone() };
         let reference_settings = with_base.settings(
             options.sweep_reference_spp,
@@ -721,25 +737,14 @@ pub fn run_accuracy(options: &AccuracyOptions, log: &mut dyn FnMut(&str)) -> Res
             options.sweep_estimator,
             Sampler::Independent,
         );
-        let reference = reference(&reference_settings, &options.cache, log)?;
+        references.push(reference(&reference_settings, &options.cache, log)?);
         for &sampler in &options.samplers {
             let settings = with_base.settings(options.budget_spp, options.seed, options.sweep_estimator, sampler);
-            let run = run_one(sweep, &settings, &reference, options)?;
-            log(&format!(
-                "  {} dt {} ps σ {} ps ({} bins) {}: {:.3} s, volume rel. RMSE {:.4}, first arrival off by {:?} ps",
-                sweep.name(),
-                run.dt_ps,
-                run.sigma_ps,
-                run.bins,
-                run.sampler,
-                run.wall_s,
-                run.volume_rel_rmse,
-                run.first_arrival_error_ps
-            ));
-            runs.push(run);
+            configs.push((sweep, settings, references.len() - 1));
         }
-        references.push(reference.info);
     }
+    let runs = run_rounds(&configs, &references, options.rounds, log)?;
+    let references: Vec<ReferenceInfo> = references.into_iter().map(|r| r.info).collect();
     let mut comparisons = Vec::new();
     for &sampler in &options.samplers {
         for metric in Metric::ALL {
@@ -981,8 +986,7 @@ mod tests {
             sweep_reference_spp: 64,
             cache: dir.join("cache"),
             out: dir.clone(),
-            min_run_s: 0.0,
-            max_repeats: 1,
+            rounds: 2,
             ..AccuracyOptions::default()
         };
         let mut lines = Vec::new();

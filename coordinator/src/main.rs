@@ -129,9 +129,9 @@ struct AccuracyArgs {
     /// Where accuracy.csv and accuracy.png go.
     #[arg(long, env = "LUX_OUT", default_value = "target/bench-accuracy")]
     out: PathBuf,
-    /// Repeat each run until it has taken this long in all (at most 3 times); its time is the fastest repeat.
-    #[arg(long = "min-run-s", env = "LUX_BENCH_MIN_RUN_S", default_value_t = 0.5)]
-    min_run_s: f64,
+    /// Time every run this many times, round-robin over all runs; each keeps its fastest.
+    #[arg(long, env = "LUX_BENCH_ROUNDS", default_value_t = 3)]
+    rounds: u32,
     /// Worker threads (default: all cores).
     #[arg(long, env = "LUX_THREADS")]
     threads: Option<usize>,
@@ -543,7 +543,7 @@ fn bench_accuracy(args: &AccuracyArgs) -> anyhow::Result<()> {
         seed: args.seed,
         cache: args.cache.clone(),
         out: args.out.clone(),
-        min_run_s: args.min_run_s,
+        rounds: args.rounds,
         ..AccuracyOptions::default()
     };
     let report = run_accuracy(&options, &mut |line| eprintln!("{line}")).context("lux bench accuracy")?;
