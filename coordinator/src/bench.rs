@@ -22,7 +22,8 @@ use crate::store::{StoreError, atomic_write};
 use lux_common::histogram::TileHistogram;
 use lux_common::integrator::Estimator;
 use lux_common::job::{JobError, JobSpec, SampleRange, TileRect, Unit, ValidJob};
-use lux_common::material::Material;
+use lux_common::material::{Material, reflect};
+use lux_common::ray::Ray;
 use lux_common::render::{RenderError, render_unit};
 use lux_common::sampler::Sampler;
 use lux_common::scene::{Scene, gilded_room_spec};
@@ -158,8 +159,9 @@ pub struct RunRecord {
     pub volume_rel_rmse_corrected: f64,
     pub steady_rel_rmse: f64,
     pub steady_rel_rmse_corrected: f64,
-    /// Volume relative RMSE over the pixels that do not see an emitter
-    /// (a diagnostic: directly seen emitter pixels dominate Σr²).
+    /// Volume relative RMSE over the pixels that do not see an emitter,
+    /// directly or in metal ([`emitter_pixels`]): a diagnostic, since those
+    /// pixels dominate Σr² and NEE cannot help on them.
     pub volume_rel_rmse_no_emitter: f64,
     /// Frame first-arrival time (1 % of the energy curve's peak), ps.
     pub first_arrival_ps: Option<f64>,
@@ -200,15 +202,42 @@ pub const CSV_COLUMNS: [&str; 23] = [
     "reference_spp",
 ];
 
-/// The ratio of two estimators' volume errors at one wall time, read off
-/// their log-log error-versus-time curves (piecewise linear in log–log).
+/// The ratio of two configurations' errors at one time, read off their
+/// error-versus-time curves (piecewise linear in log–log).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct EqualTimeRatio {
-    pub wall_s: f64,
-    pub brute_rel_rmse: f64,
-    pub nee_rel_rmse: f64,
-    /// brute / nee.
+    /// Seconds of the comparison's clock.
+    pub time_s: f64,
+    pub numerator_rel_rmse: f64,
+    pub denominator_rel_rmse: f64,
+    /// numerator / denominator.
     pub ratio: f64,
+}
+
+/// One curve of the spp sweep: an estimator with a sampler.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct Config {
+    pub estimator: &'static str,
+    pub sampler: &'static str,
+}
+
+/// Which time an equal-time comparison reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Clock {
+    /// Wall time of the render (the target's clock).
+    Wall,
+    /// Process CPU time of the render: less sensitive to other load on the machine.
+    Cpu,
+}
+
+impl Clock {
+    fn of(self, r: &RunRecord) -> Option<f64> {
+        match self {
+            Clock::Wall => Some(r.wall_s),
+            Clock::Cpu => r.cpu_s,
+        }
+    }
 }
 
 /// Which error an equal-time comparison reads.
@@ -238,16 +267,22 @@ impl Metric {
         match self {
             Metric::Volume => "volume rel. RMSE",
             Metric::VolumeCorrected => "volume rel. RMSE, reference noise subtracted",
-            Metric::VolumeNoEmitter => "volume rel. RMSE without the pixels that see the emitter",
+            Metric::VolumeNoEmitter => {
+                "volume rel. RMSE without the pixels that see the emitter (directly or in metal)"
+            }
         }
     }
 }
 
-/// Brute against NEE at equal wall time, for one sampler.
+/// Two spp-sweep curves at equal time: how many times larger the
+/// numerator's error is (brute over NEE for the target; independent over
+/// Sobol for the sampler verdict).
 #[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct EstimatorComparison {
-    pub sampler: &'static str,
+pub struct Comparison {
+    pub numerator: Config,
+    pub denominator: Config,
     pub metric: Metric,
+    pub clock: Clock,
     pub points: Vec<EqualTimeRatio>,
     pub min_ratio: f64,
     pub median_ratio: f64,
@@ -259,7 +294,7 @@ pub struct AccuracyReport {
     pub options_summary: String,
     pub runs: Vec<RunRecord>,
     pub references: Vec<ReferenceInfo>,
-    pub comparisons: Vec<EstimatorComparison>,
+    pub comparisons: Vec<Comparison>,
     pub csv: PathBuf,
 }
 
@@ -465,19 +500,35 @@ impl Reference {
     }
 }
 
-/// Pixels (row-major) from which a camera ray sees an emitter directly: any
-/// of 8 × 8 sub-pixel rays hits one first, or a 4-neighbour's does (a
-/// one-pixel margin for slivers between the sub-pixel rays).
+/// Pixels (row-major) from which a camera ray sees an emitter directly or
+/// in a metal surface (followed as a perfect mirror, up to 3 reflections):
+/// any of 8 × 8 sub-pixel rays does, or a 4-neighbour's does (a one-pixel
+/// margin for slivers between the sub-pixel rays and for the metal's fuzz).
+/// NEE cannot help on these pixels: their light arrives by a camera or
+/// specular segment, which both estimators sample the same way.
 pub fn emitter_pixels(scene: &Scene, width: u32, height: u32) -> Vec<bool> {
     let camera = scene.camera(width as f64 / height as f64);
     let (w, h) = (width as usize, height as usize);
+    let sees_emitter = |mut ray: Ray| {
+        for _ in 0..4 {
+            let Some(hit) = scene.intersect(&ray, f64::INFINITY) else {
+                return false;
+            };
+            match scene.objects()[hit.object as usize].material {
+                Material::Emitter { .. } => return true,
+                Material::Metal { .. } => {
+                    let n = if hit.hit.normal.dot(ray.dir) < 0.0 { hit.hit.normal } else { -hit.hit.normal };
+                    ray = Ray::spawn(hit.hit.point, n, reflect(-ray.dir, n));
+                }
+                _ => return false,
+            }
+        }
+        false
+    };
     let hits = |x: usize, y: usize| {
         (0..64).any(|i| {
             let (u, v) = ((i % 8) as f64 + 0.5, (i / 8) as f64 + 0.5);
-            let ray = camera.ray((x as f64 + u / 8.0) / w as f64, (y as f64 + v / 8.0) / h as f64);
-            scene
-                .intersect(&ray, f64::INFINITY)
-                .is_some_and(|hit| matches!(scene.objects()[hit.object as usize].material, Material::Emitter { .. }))
+            sees_emitter(camera.ray((x as f64 + u / 8.0) / w as f64, (y as f64 + v / 8.0) / h as f64))
         })
     };
     let direct: Vec<bool> = (0..w * h).map(|i| hits(i % w, i / w)).collect();
@@ -700,7 +751,7 @@ pub fn run_accuracy(options: &AccuracyOptions, log: &mut dyn FnMut(&str)) -> Res
             options.settings(options.reference_spp, options.reference_seed, Estimator::Nee, Sampler::Independent);
         let r = reference(&reference_settings, &options.cache, log)?;
         log(&format!(
-            "  its own relative noise (volume): {:.4}; {} of {} pixels see the emitter",
+            "  its own relative noise (volume): {:.4}; {} of {} pixels see the emitter (directly or in metal)",
             r.volume_rel_noise(),
             r.sees_emitter.iter().filter(|s| **s).count(),
             r.sees_emitter.len()
@@ -747,10 +798,19 @@ pub fn run_accuracy(options: &AccuracyOptions, log: &mut dyn FnMut(&str)) -> Res
     let references: Vec<ReferenceInfo> = references.into_iter().map(|r| r.info).collect();
     let mut comparisons = Vec::new();
     for &sampler in &options.samplers {
-        for metric in Metric::ALL {
-            if let Some(c) = compare_estimators(&runs, sampler.name(), metric) {
-                comparisons.push(c);
-            }
+        let choices = Metric::ALL.map(|m| (m, Clock::Wall)).into_iter().chain([(Metric::Volume, Clock::Cpu)]);
+        let brute = Config { estimator: "brute", sampler: sampler.name() };
+        let nee = Config { estimator: "nee", sampler: sampler.name() };
+        for (metric, clock) in choices {
+            comparisons.extend(compare(&runs, brute, nee, metric, clock));
+        }
+    }
+    for &estimator in &options.estimators {
+        let estimator = estimator_name(estimator);
+        let independent = Config { estimator, sampler: Sampler::Independent.name() };
+        let sobol = Config { estimator, sampler: Sampler::Sobol.name() };
+        for clock in [Clock::Wall, Clock::Cpu] {
+            comparisons.extend(compare(&runs, independent, sobol, Metric::Volume, clock));
         }
     }
     std::fs::create_dir_all(&options.out).map_err(io_err(&options.out))?;
@@ -814,11 +874,11 @@ fn to_csv(runs: &[RunRecord]) -> String {
 }
 
 /// A log-log error-versus-time curve, sorted by time.
-fn curve(runs: &[RunRecord], estimator: &str, sampler: &str, metric: Metric) -> Vec<(f64, f64)> {
+fn curve(runs: &[RunRecord], config: Config, metric: Metric, clock: Clock) -> Vec<(f64, f64)> {
     let mut points: Vec<(f64, f64)> = runs
         .iter()
-        .filter(|r| r.sweep == "spp" && r.estimator == estimator && r.sampler == sampler)
-        .map(|r| (r.wall_s, metric.of(r)))
+        .filter(|r| r.sweep == "spp" && r.estimator == config.estimator && r.sampler == config.sampler)
+        .filter_map(|r| Some((clock.of(r)?, metric.of(r))))
         .filter(|(t, e)| *t > 0.0 && *e > 0.0)
         .collect();
     points.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -836,11 +896,17 @@ fn interpolate(curve: &[(f64, f64)], t: f64) -> Option<f64> {
     Some((e0.ln() + f * (e1.ln() - e0.ln())).exp())
 }
 
-/// Brute's and NEE's volume error at 6 log-spaced wall times inside both
-/// curves' ranges, and their ratio; `None` unless both were swept.
-pub fn compare_estimators(runs: &[RunRecord], sampler: &'static str, metric: Metric) -> Option<EstimatorComparison> {
-    let brute = curve(runs, "brute", sampler, metric);
-    let nee = curve(runs, "nee", sampler, metric);
+/// Two curves' errors at 6 log-spaced times inside both curves' ranges,
+/// and their ratio; `None` unless both were swept.
+pub fn compare(
+    runs: &[RunRecord],
+    numerator: Config,
+    denominator: Config,
+    metric: Metric,
+    clock: Clock,
+) -> Option<Comparison> {
+    let brute = curve(runs, numerator, metric, clock);
+    let nee = curve(runs, denominator, metric, clock);
     if brute.len() < 2 || nee.len() < 2 {
         return None;
     }
@@ -854,7 +920,7 @@ pub fn compare_estimators(runs: &[RunRecord], sampler: &'static str, metric: Met
         .filter_map(|i| {
             let t = (lo.ln() + (hi.ln() - lo.ln()) * i as f64 / (steps - 1) as f64).exp().clamp(lo, hi);
             let (b, n) = (interpolate(&brute, t)?, interpolate(&nee, t)?);
-            Some(EqualTimeRatio { wall_s: t, brute_rel_rmse: b, nee_rel_rmse: n, ratio: b / n })
+            Some(EqualTimeRatio { time_s: t, numerator_rel_rmse: b, denominator_rel_rmse: n, ratio: b / n })
         })
         .collect();
     if points.is_empty() {
@@ -867,7 +933,7 @@ pub fn compare_estimators(runs: &[RunRecord], sampler: &'static str, metric: Met
     } else {
         (ratios[ratios.len() / 2 - 1] * ratios[ratios.len() / 2]).sqrt()
     };
-    Some(EstimatorComparison { sampler, metric, min_ratio: ratios[0], median_ratio, points })
+    Some(Comparison { numerator, denominator, metric, clock, min_ratio: ratios[0], median_ratio, points })
 }
 
 /// The report as markdown: the spp sweep, the dt and σ sweeps, the equal-time ratios.
@@ -926,15 +992,27 @@ pub fn markdown(report: &AccuracyReport) -> String {
         let _ = writeln!(md);
     }
     for c in &report.comparisons {
+        let is_target = c.numerator.estimator == "brute" && c.denominator.estimator == "nee";
+        let verdict = match (is_target, c.min_ratio >= TARGET_RATIO) {
+            (false, _) => String::new(),
+            (true, true) => format!(" (≥ {TARGET_RATIO}×: met)"),
+            (true, false) => format!(" (≥ {TARGET_RATIO}×: NOT met)"),
+        };
         let _ = writeln!(
             md,
-            "- brute / nee, {}, at equal wall time ({} sampler): {}; min {:.2}×, median {:.2}× (≥ {TARGET_RATIO}×: {})",
+            "- {} {} / {} {}, {}, at equal {} time: {}; min {:.2}×, median {:.2}×{verdict}",
+            c.numerator.estimator,
+            c.numerator.sampler,
+            c.denominator.estimator,
+            c.denominator.sampler,
             c.metric.label(),
-            c.sampler,
-            c.points.iter().map(|p| format!("{:.3} s: {:.2}×", p.wall_s, p.ratio)).collect::<Vec<_>>().join(", "),
+            match c.clock {
+                Clock::Wall => "wall",
+                Clock::Cpu => "CPU",
+            },
+            c.points.iter().map(|p| format!("{:.3} s: {:.2}×", p.time_s, p.ratio)).collect::<Vec<_>>().join(", "),
             c.min_ratio,
             c.median_ratio,
-            if c.min_ratio >= TARGET_RATIO { "met" } else { "NOT met" }
         );
     }
     md
@@ -1010,7 +1088,12 @@ mod tests {
         let dt80 = rows.iter().find(|r| r[col("sweep")] == "dt" && r[col("dt_ps")] == "80").expect("dt row");
         assert_eq!(dt80[col("bins")], "100");
         assert_eq!(dt80[col("histogram_bytes")], (8 * 6 * 100 * 3 * 8).to_string());
-        assert!(report.comparisons.iter().any(|c| c.metric == Metric::Volume && !c.points.is_empty()));
+        assert!(
+            report
+                .comparisons
+                .iter()
+                .any(|c| c.metric == Metric::Volume && c.clock == Clock::Wall && !c.points.is_empty())
+        );
         assert!(markdown(&report).contains("| nee | independent | 16 |"));
 
         // A second run reuses every reference and gets the same errors.
