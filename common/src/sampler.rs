@@ -135,10 +135,13 @@ impl SampleStream {
         self.dimension += 1;
         let shuffled = nested_uniform_scramble(index, draw_key as u32);
         let low = mix64(draw_key ^ (index as u64).wrapping_mul(GOLDEN_GAMMA));
+        // Scramble seeds of the coordinates: two 32-bit halves of one hash, and a third if needed.
+        let seeds = mix64(draw_key ^ 0x5eed_5eed_5eed_5eed);
+        let third = if N > 2 { mix64(seeds) as u32 } else { 0 };
+        let scramble_seeds = [seeds as u32, (seeds >> 32) as u32, third];
         let mut out = [0.0; 3];
         for (j, v) in out.iter_mut().enumerate().take(N) {
-            let scramble_seed = (mix64(draw_key.wrapping_add(j as u64 + 1)) >> 32) as u32;
-            let bits = nested_uniform_scramble(sobol(shuffled, j), scramble_seed);
+            let bits = nested_uniform_scramble(sobol(shuffled, j), scramble_seeds[j]);
             let fill = (low >> (21 * j)) & ((1 << 21) - 1);
             *v = unit_f64(((bits as u64) << 21) | fill);
         }
@@ -192,21 +195,43 @@ const fn sobol_directions(s: usize, a: u32, m: [u32; 2]) -> [u32; 32] {
 /// Sobol dimensions 2 and 3 (dimension 1 is the bit-reversed index).
 const SOBOL_DIRECTIONS: [[u32; 32]; 2] = [sobol_directions(1, 0, [1, 0]), sobol_directions(2, 1, [1, 3])];
 
+/// For each of dimensions 2 and 3 and each byte of the index, the XOR of
+/// the direction numbers of that byte's set bits: four look-ups per point
+/// instead of one XOR per set bit (a shuffled index has ~16 of 32 set).
+const SOBOL_BYTE_TABLES: [[[u32; 256]; 4]; 2] =
+    [sobol_byte_tables(&SOBOL_DIRECTIONS[0]), sobol_byte_tables(&SOBOL_DIRECTIONS[1])];
+
+const fn sobol_byte_tables(directions: &[u32; 32]) -> [[u32; 256]; 4] {
+    let mut t = [[0u32; 256]; 4];
+    let mut byte = 0;
+    while byte < 4 {
+        let mut v = 0;
+        while v < 256 {
+            let mut x = 0;
+            let mut b = 0;
+            while b < 8 {
+                if (v >> b) & 1 == 1 {
+                    x ^= directions[byte * 8 + b];
+                }
+                b += 1;
+            }
+            t[byte][v] = x;
+            v += 1;
+        }
+        byte += 1;
+    }
+    t
+}
+
 /// Coordinate `dim` (0, 1 or 2) of Sobol point `index`, as a 32-bit fraction.
 #[inline]
 fn sobol(index: u32, dim: usize) -> u32 {
     if dim == 0 {
         return index.reverse_bits();
     }
-    let directions = &SOBOL_DIRECTIONS[dim - 1];
-    let mut bits = index;
-    let mut x = 0;
-    while bits != 0 {
-        let b = bits.trailing_zeros();
-        x ^= directions[b as usize];
-        bits &= bits - 1;
-    }
-    x
+    let t = &SOBOL_BYTE_TABLES[dim - 1];
+    let [b0, b1, b2, b3] = index.to_le_bytes();
+    t[0][b0 as usize] ^ t[1][b1 as usize] ^ t[2][b2 as usize] ^ t[3][b3 as usize]
 }
 
 /// Burley's improved Laine–Karras permutation: each output bit is the input
@@ -326,6 +351,18 @@ mod tests {
             [0.875, 0.875, 0.125],
         ];
         assert_eq!(d, expect);
+    }
+
+    /// The byte tables give the same points as one XOR per set index bit.
+    #[test]
+    fn sobol_tables_match_direction_numbers() {
+        for i in (0..1u64 << 32).step_by(65_537).map(|i| i as u32).chain([u32::MAX, 1, 2, 3]) {
+            for dim in 1..3 {
+                let by_bits =
+                    (0..32).filter(|b| (i >> b) & 1 == 1).fold(0, |x, b| x ^ SOBOL_DIRECTIONS[dim - 1][b as usize]);
+                assert_eq!(sobol(i, dim), by_bits, "index {i} dim {dim}");
+            }
+        }
     }
 
     /// Counts, for one 2D draw of samples `start..start + 2^k` of one pixel,

@@ -945,9 +945,9 @@ pub fn markdown(report: &AccuracyReport) -> String {
     if !spp.is_empty() {
         let _ = writeln!(
             md,
-            "| estimator | sampler | spp | wall s | M paths/s | volume rel. RMSE | steady rel. RMSE | first arrival error ps |"
+            "| estimator | sampler | spp | wall s | M paths/s | volume rel. RMSE | volume, no emitter pixels | steady rel. RMSE | first arrival error ps |"
         );
-        let _ = writeln!(md, "|---|---|---:|---:|---:|---:|---:|---:|");
+        let _ = writeln!(md, "|---|---|---:|---:|---:|---:|---:|---:|---:|");
         for r in &spp {
             let _ = writeln!(
                 md,
@@ -1094,7 +1094,11 @@ mod tests {
                 .iter()
                 .any(|c| c.metric == Metric::Volume && c.clock == Clock::Wall && !c.points.is_empty())
         );
-        assert!(markdown(&report).contains("| nee | independent | 16 |"));
+        let md = markdown(&report);
+        assert!(md.contains("| nee | independent | 16 |"));
+        let header = md.lines().find(|l| l.starts_with("| estimator")).expect("table");
+        let row = md.lines().find(|l| l.starts_with("| nee | independent | 16 |")).expect("row");
+        assert_eq!(header.matches('|').count(), row.matches('|').count(), "{header}\n{row}");
 
         // A second run reuses every reference and gets the same errors.
         let mut again = Vec::new();
