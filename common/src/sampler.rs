@@ -23,13 +23,20 @@ use glam::{DVec2, DVec3};
 use serde::{Deserialize, Serialize};
 
 /// Which numbers the camera samples draw: a closed set named in render settings.
+///
+/// Sobol is the default: `lux bench accuracy` measured 1.4–2.0× lower
+/// transient-volume error than independent numbers at equal wall time with
+/// NEE (1.0–1.3× with brute force) on the default scene (README, "Speed
+/// versus accuracy"). A settings JSON without the field still means
+/// independent, the sampler of every job made before the choice existed, so
+/// stored jobs keep their meaning and their ids.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum Sampler {
     /// Independent uniform numbers (a hash per draw).
-    #[default]
     Independent,
     /// Owen-scrambled, index-shuffled Sobol points (stratified in every 1D and 2D draw).
+    #[default]
     Sobol,
 }
 
@@ -42,10 +49,15 @@ impl Sampler {
         }
     }
 
-    /// Whether this is the default sampler (settings leave it out of their
-    /// JSON then, so job ids from before the choice existed do not change).
-    pub fn is_default(&self) -> bool {
-        *self == Sampler::default()
+    /// What a settings JSON without a `sampler` field means.
+    pub fn unspecified() -> Sampler {
+        Sampler::Independent
+    }
+
+    /// Whether settings JSON leaves this sampler out (it is what a missing
+    /// field means, so job ids from before the choice existed do not change).
+    pub fn is_unspecified(&self) -> bool {
+        *self == Sampler::unspecified()
     }
 }
 

@@ -50,10 +50,11 @@ pub struct RenderSettingsSpec {
     /// so it is applied by [`crate::job::JobSpec::validate`].
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub auto_window: bool,
-    /// Which numbers the camera samples draw (independent or Owen-scrambled
-    /// Sobol). Left out of the JSON when it is the default, so the ids of
-    /// jobs written before the choice existed do not change.
-    #[serde(default, skip_serializing_if = "Sampler::is_default")]
+    /// Which numbers the camera samples draw (Owen-scrambled Sobol by
+    /// default, or independent). A JSON without the field means
+    /// independent, as every job before the choice existed; independent is
+    /// left out when written, so those jobs keep their ids.
+    #[serde(default = "Sampler::unspecified", skip_serializing_if = "Sampler::is_unspecified")]
     pub sampler: Sampler,
 }
 
@@ -236,13 +237,18 @@ mod tests {
         assert_eq!(ok.estimator, Estimator::Brute);
     }
 
-    /// The sampler defaults to independent, is not written when default (so
-    /// older job ids stay), and a bad name is named.
+    /// New settings use Sobol; a JSON without the field means independent
+    /// (as before the choice existed), which is not written (so older job
+    /// ids stay); a bad name is named.
     #[test]
     fn sampler_is_optional_in_json() {
+        assert_eq!(RenderSettingsSpec::default().sampler, Sampler::Sobol);
         let spec: RenderSettingsSpec = serde_json::from_str(r#"{"width": 10}"#).expect("ok");
         assert_eq!(spec.sampler, Sampler::Independent);
         assert!(!serde_json::to_string(&spec).expect("json").contains("sampler"));
+        let round_trip: RenderSettingsSpec =
+            serde_json::from_str(&serde_json::to_string(&RenderSettingsSpec::default()).expect("json")).expect("ok");
+        assert_eq!(round_trip, RenderSettingsSpec::default());
         let sobol: RenderSettingsSpec = serde_json::from_str(r#"{"sampler": "sobol"}"#).expect("ok");
         assert_eq!(sobol.validate().expect("valid").sampler(), Sampler::Sobol);
         assert!(serde_json::to_string(&sobol).expect("json").contains(r#""sampler":"sobol""#));

@@ -231,8 +231,8 @@ struct JobArgs {
     /// possible arrival; the window's end stays).
     #[arg(long = "auto-window", env = "LUX_AUTO_WINDOW")]
     auto_window: bool,
-    /// Sample sequence: independent random numbers, or Owen-scrambled Sobol points.
-    #[arg(long, env = "LUX_SAMPLER", value_enum, default_value = "independent")]
+    /// Sample sequence: Owen-scrambled Sobol points, or independent random numbers.
+    #[arg(long, env = "LUX_SAMPLER", value_enum, default_value = "sobol")]
     sampler: SamplerArg,
 }
 

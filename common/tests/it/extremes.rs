@@ -5,6 +5,7 @@
 use crate::support::{closed_box, full_frame, settings};
 use lux_common::SPEED_OF_LIGHT_M_PER_S as C;
 use lux_common::render::{render_unit, render_unit_steady};
+use lux_common::sampler::Sampler;
 use lux_common::scene::SceneSpec;
 use lux_common::settings::{PulseShape, RenderSettingsSpec};
 
@@ -173,6 +174,10 @@ fn huge_sphere_floors_agree_with_a_quad_floor() {
         bins: 8000,
         dt_ps: 10.0,
         sigma_ps: 0.0,
+        // The ratios above and the tolerance below were measured with the
+        // independent sampler's streams (with Sobol the R = 1e5 ratio was
+        // 0.99997: the same paths, a different 16-spp realisation of them).
+        sampler: Sampler::Independent,
         ..Default::default()
     });
     let first_bins = |scene: &lux_common::scene::Scene| -> Vec<Option<u32>> {
