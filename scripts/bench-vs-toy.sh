@@ -31,7 +31,7 @@ for round in $(seq 1 "$rounds"); do
   secs=$(cd "$work" && "$toy" 2>&1 | sed -n 's/^Render done in \([0-9.]*\)s\./\1/p')
   rm -rf "$work/frames"
   toy_rate=$(python3 -c "print(f'{$paths / $secs / 1e6:.3f}')")
-  our_rate=$("$ours" brute 256 1 | sed -n 's/^median: \([0-9.]*\) M paths\/s.*/\1/p')
+  our_rate=$("$ours" brute 256 1 independent | sed -n 's/^median: \([0-9.]*\) M paths\/s.*/\1/p')
   echo "round $round: toy ${toy_rate} M paths/s (${secs} s), lux ${our_rate} M paths/s"
   toy_rates+=("$toy_rate")
   our_rates+=("$our_rate")
