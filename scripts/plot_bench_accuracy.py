@@ -21,14 +21,15 @@ spp = [r for r in rows if r["sweep"] == "spp"]
 dt = [r for r in rows if r["sweep"] == "dt"]
 sigma = [r for r in rows if r["sweep"] == "sigma"]
 
-panels = 2 + (1 if dt else 0) + (1 if sigma else 0)
+panels = 3 + (1 if dt else 0) + (1 if sigma else 0)
 fig, axes = plt.subplots(1, panels, figsize=(4.6 * panels, 4.2))
 colours = {"brute": "tab:red", "nee": "tab:blue"}
 styles = {"independent": "-", "sobol": "--"}
 
 for ax, column, title in [
     (axes[0], "volume_rel_rmse", "transient volume"),
-    (axes[1], "steady_rel_rmse", "steady image"),
+    (axes[1], "volume_rel_rmse_no_emitter", "volume, no emitter pixels"),
+    (axes[2], "steady_rel_rmse", "steady image"),
 ]:
     for key in sorted({(r["estimator"], r["sampler"]) for r in spp}):
         pts = sorted((float(r["wall_s"]), float(r[column]), int(r["spp"])) for r in spp if (r["estimator"], r["sampler"]) == key)
@@ -46,7 +47,7 @@ for ax, column, title in [
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
 
-i = 2
+i = 3
 for sweep, column, xlabel in [(dt, "dt_ps", "bin width dt, ps"), (sigma, "sigma_ps", "pulse σ, ps")]:
     if not sweep:
         continue
