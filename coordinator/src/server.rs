@@ -13,10 +13,12 @@ use crate::store::Ingest;
 use axum::body::Bytes;
 use axum::extract::rejection::JsonRejection;
 use axum::extract::{DefaultBodyLimit, Path, Request, State};
+use axum::handler::Handler;
+use axum::http::Method;
 use axum::http::{StatusCode, header};
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
-use axum::routing::{get, post, put};
+use axum::routing::{MethodFilter, MethodRouter, on};
 use axum::{Json, Router};
 use lux_common::wire::{LeaseGrant, LeaseRequest, UploadReply, UploadStatus};
 use std::future::Future;
@@ -85,25 +87,76 @@ impl AppState {
     }
 }
 
+/// One route of the API, as [`route_table`] lists it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RouteInfo {
+    pub method: Method,
+    /// The path as axum matches it (`{id}` a segment, `{*path}` the rest).
+    pub path: &'static str,
+    /// Served without the bearer token (only `/healthz`).
+    pub public: bool,
+}
+
+struct Route {
+    info: RouteInfo,
+    handler: MethodRouter<AppState>,
+}
+
+fn at<H, T>(method: Method, path: &'static str, handler: H) -> Route
+where
+    H: Handler<T, AppState>,
+    T: 'static,
+{
+    let filter = MethodFilter::try_from(method.clone()).expect("a standard method");
+    Route { info: RouteInfo { method, path, public: false }, handler: on(filter, handler) }
+}
+
+/// Marks a route as served without the token.
+fn public(mut route: Route) -> Route {
+    route.info.public = true;
+    route
+}
+
+/// The one list of routes: [`router`] serves exactly these, and every one
+/// that is not `public` sits behind the token check. Tests enumerate it
+/// (and compare it with `openapi.json`), so a new route cannot skip auth.
+fn routes() -> Vec<Route> {
+    vec![
+        public(at(Method::GET, "/healthz", healthz)),
+        at(Method::GET, "/metrics", metrics),
+        at(Method::GET, "/v1/openapi.json", openapi),
+        at(Method::POST, "/v1/jobs", create_job),
+        at(Method::GET, "/v1/jobs", list_jobs),
+        at(Method::GET, "/v1/jobs/{id}", job_status),
+        at(Method::GET, "/v1/jobs/{id}/spec", job_spec),
+        at(Method::POST, "/v1/jobs/{id}/cancel", cancel_job),
+        at(Method::GET, "/v1/jobs/{id}/preview.png", preview),
+        at(Method::GET, "/v1/jobs/{id}/outputs", list_outputs),
+        at(Method::GET, "/v1/jobs/{id}/outputs/{*path}", get_output),
+        at(Method::PUT, "/v1/jobs/{id}/units/{unit}", upload_chunk),
+        at(Method::POST, "/v1/leases", acquire_lease),
+        at(Method::POST, "/v1/leases/{lease}/heartbeat", heartbeat),
+    ]
+}
+
+/// Every route the router serves.
+pub fn route_table() -> Vec<RouteInfo> {
+    routes().into_iter().map(|r| r.info).collect()
+}
+
 /// Builds the router.
 pub fn router(state: AppState, config: &ServerConfig) -> Router {
-    let api = Router::new()
-        .route("/v1/openapi.json", get(openapi))
-        .route("/v1/jobs", post(create_job).get(list_jobs))
-        .route("/v1/jobs/{id}", get(job_status))
-        .route("/v1/jobs/{id}/spec", get(job_spec))
-        .route("/v1/jobs/{id}/cancel", post(cancel_job))
-        .route("/v1/jobs/{id}/preview.png", get(preview))
-        .route("/v1/jobs/{id}/outputs", get(list_outputs))
-        .route("/v1/jobs/{id}/outputs/{*path}", get(get_output))
-        .route("/v1/jobs/{id}/units/{unit}", put(upload_chunk))
-        .route("/v1/leases", post(acquire_lease))
-        .route("/v1/leases/{lease}/heartbeat", post(heartbeat))
-        .route("/metrics", get(metrics))
-        .route_layer(middleware::from_fn_with_state(state.clone(), require_token));
+    let (mut public, mut api) = (Router::new(), Router::new());
+    for Route { info, handler } in routes() {
+        if info.public {
+            public = public.route(info.path, handler);
+        } else {
+            api = api.route(info.path, handler);
+        }
+    }
+    let api = api.route_layer(middleware::from_fn_with_state(state.clone(), require_token));
     let max_body = config.max_body_bytes;
-    Router::new()
-        .route("/healthz", get(|| async { "ok\n" }))
+    public
         .merge(api)
         .layer(DefaultBodyLimit::max(max_body))
         .layer(middleware::from_fn(move |request: Request, next: Next| refuse_oversized(max_body, request, next)))
@@ -129,7 +182,16 @@ pub async fn run(
     axum::serve(listener, app).with_graceful_shutdown(shutdown).await
 }
 
-/// Equal-length byte strings compared without an early exit.
+/// Whether the presented token is the configured one, in time that depends
+/// on neither where they differ nor the presented length: both are hashed to
+/// 32 bytes, and every byte of the digests is compared.
+fn token_matches(presented: &[u8], token: &[u8]) -> bool {
+    use sha2::{Digest, Sha256};
+    constant_time_eq(&Sha256::digest(presented), &Sha256::digest(token))
+}
+
+/// Equal-length byte strings compared without an early exit: every byte is
+/// looked at whatever the first difference.
 fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
     a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
 }
@@ -140,9 +202,10 @@ async fn require_token(State(state): State<AppState>, request: Request, next: Ne
             .headers()
             .get(header::AUTHORIZATION)
             .and_then(|v| v.to_str().ok())
-            .and_then(|v| v.strip_prefix("Bearer "))
-            .unwrap_or("");
-        if !constant_time_eq(presented.as_bytes(), token.as_bytes()) {
+            .and_then(|v| v.strip_prefix("Bearer "));
+        // A missing header is compared too, so it takes the time a wrong token does.
+        let matches = token_matches(presented.unwrap_or("").as_bytes(), token.as_bytes());
+        if presented.is_none() || !matches {
             return ApiError::Unauthorized.into_response();
         }
     }
@@ -163,6 +226,10 @@ async fn refuse_oversized(max_body: usize, request: Request, next: Next) -> Resp
     }
 }
 
+async fn healthz() -> &'static str {
+    "ok\n"
+}
+
 async fn openapi() -> impl IntoResponse {
     ([(header::CONTENT_TYPE, "application/json")], OPENAPI)
 }
@@ -170,6 +237,9 @@ async fn openapi() -> impl IntoResponse {
 fn json_body<T>(body: Result<Json<T>, JsonRejection>) -> Result<T, ApiError> {
     body.map(|Json(v)| v).map_err(|e| match e {
         JsonRejection::JsonDataError(e) => ApiError::Unprocessable(format!("invalid job: {}", e.body_text())),
+        // A body without a Content-Length that runs past the limit is cut
+        // off while buffering: that is a 413, not malformed JSON.
+        other if other.status() == StatusCode::PAYLOAD_TOO_LARGE => ApiError::PayloadTooLarge(other.body_text()),
         other => ApiError::BadRequest(other.body_text()),
     })
 }
@@ -343,6 +413,9 @@ async fn list_outputs(
     Ok(Json(serde_json::json!({ "files": files })))
 }
 
+/// Lists the regular files under `dir`. Symbolic links are neither listed
+/// nor followed (finalisation writes none; one placed there could point
+/// anywhere), matching what [`get_output`] serves.
 fn walk(root: &std::path::Path, dir: &std::path::Path, out: &mut Vec<String>) {
     let Ok(entries) = std::fs::read_dir(dir) else { return };
     for e in entries.filter_map(|e| e.ok()) {
@@ -351,12 +424,31 @@ fn walk(root: &std::path::Path, dir: &std::path::Path, out: &mut Vec<String>) {
         if name.to_string_lossy().starts_with('.') {
             continue; // temporary files of atomic writes
         }
-        if p.is_dir() {
+        let Ok(kind) = e.file_type() else { continue };
+        if kind.is_dir() {
             walk(root, &p, out);
-        } else if let Ok(rel) = p.strip_prefix(root) {
-            out.push(rel.to_string_lossy().into_owned());
+        } else if kind.is_file() {
+            if let Ok(rel) = p.strip_prefix(root) {
+                out.push(rel.to_string_lossy().into_owned());
+            }
         }
     }
+}
+
+/// `root/rel` if every part of `rel` below `root` is a plain directory and
+/// the last a regular file: no symbolic link is followed out of `root`.
+async fn regular_file_under(root: &std::path::Path, rel: &std::path::Path) -> Option<std::path::PathBuf> {
+    let mut path = root.to_path_buf();
+    let parts: Vec<_> = rel.components().collect();
+    for (i, part) in parts.iter().enumerate() {
+        path.push(part);
+        let kind = tokio::fs::symlink_metadata(&path).await.ok()?.file_type();
+        let last = i + 1 == parts.len();
+        if !(if last { kind.is_file() } else { kind.is_dir() }) {
+            return None;
+        }
+    }
+    Some(path)
 }
 
 /// A download path is a relative path of plain names: no `..`, no absolute
@@ -385,9 +477,9 @@ async fn get_output(
     let entry = done_entry(&state, &id)?;
     let rel = safe_relative(&path)
         .ok_or_else(|| ApiError::BadRequest(format!("{path:?} is not a plain relative output path")))?;
-    let file = entry.store.out_dir().join(&rel);
-    let bytes =
-        tokio::fs::read(&file).await.map_err(|_| ApiError::NotFound(format!("job {id} has no output {path}")))?;
+    let missing = || ApiError::NotFound(format!("job {id} has no output {path}"));
+    let file = regular_file_under(&entry.store.out_dir(), &rel).await.ok_or_else(missing)?;
+    let bytes = tokio::fs::read(&file).await.map_err(|_| missing())?;
     let content_type = match rel.extension().and_then(|e| e.to_str()) {
         Some("png") => "image/png",
         Some("json") => "application/json",
@@ -455,38 +547,44 @@ mod tests {
         }
     }
 
-    /// Every route the router serves is in the OpenAPI document (the list
-    /// here mirrors `router`; axum offers no way to enumerate routes).
+    /// The router's route table and the OpenAPI document list the same
+    /// routes, and the document marks exactly the public ones `security: []`.
     #[test]
     fn openapi_documents_every_route() {
         let doc: serde_json::Value = serde_json::from_str(OPENAPI).expect("openapi.json is JSON");
         let paths = doc["paths"].as_object().expect("paths");
-        let routes = [
-            ("/healthz", "get"),
-            ("/metrics", "get"),
-            ("/v1/openapi.json", "get"),
-            ("/v1/jobs", "post"),
-            ("/v1/jobs", "get"),
-            ("/v1/jobs/{id}", "get"),
-            ("/v1/jobs/{id}/spec", "get"),
-            ("/v1/jobs/{id}/cancel", "post"),
-            ("/v1/jobs/{id}/preview.png", "get"),
-            ("/v1/jobs/{id}/outputs", "get"),
-            ("/v1/jobs/{id}/outputs/{path}", "get"),
-            ("/v1/jobs/{id}/units/{unit}", "put"),
-            ("/v1/leases", "post"),
-            ("/v1/leases/{lease}/heartbeat", "post"),
-        ];
-        for (path, method) in routes {
-            assert!(paths.get(path).and_then(|p| p.get(method)).is_some(), "{method} {path} is not documented");
-        }
-        assert_eq!(paths.values().map(|p| p.as_object().map_or(0, |m| m.len())).sum::<usize>(), routes.len());
+        let mut documented: Vec<(String, String, bool)> = paths
+            .iter()
+            .flat_map(|(path, ops)| {
+                ops.as_object().expect("operations").iter().map(move |(method, op)| {
+                    let public = op.get("security").and_then(|s| s.as_array()).is_some_and(|s| s.is_empty());
+                    (path.clone(), method.to_uppercase(), public)
+                })
+            })
+            .collect();
+        let mut served: Vec<(String, String, bool)> =
+            route_table().into_iter().map(|r| (r.path.replace("{*", "{"), r.method.to_string(), r.public)).collect();
+        documented.sort();
+        served.sort();
+        assert_eq!(served, documented);
+        assert_eq!(route_table().iter().filter(|r| r.public).map(|r| r.path).collect::<Vec<_>>(), ["/healthz"]);
     }
 
     #[test]
     fn token_comparison() {
-        assert!(constant_time_eq(b"secret", b"secret"));
-        assert!(!constant_time_eq(b"secret", b"secreT"));
-        assert!(!constant_time_eq(b"secret", b"secret2"));
+        assert!(token_matches(b"secret", b"secret"));
+        // A difference at the first byte, at the last, a prefix, an
+        // extension, the empty token: all refused.
+        for wrong in [&b"Secret"[..], b"secreT", b"secre", b"secret2", b"", b"secret\0"] {
+            assert!(!token_matches(wrong, b"secret"), "{wrong:?}");
+        }
+        // The byte comparison looks at the full length: a difference only in
+        // the last of 32 bytes is found.
+        let a = [7u8; 32];
+        let mut b = a;
+        b[31] ^= 1;
+        assert!(constant_time_eq(&a, &a));
+        assert!(!constant_time_eq(&a, &b));
+        assert!(!constant_time_eq(&a[..31], &a));
     }
 }
