@@ -117,17 +117,24 @@ fn killed_coordinator_and_worker_resume_to_the_same_movie() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// (relative path, contents) of every file under `dir`, sorted.
+/// (relative path, contents) of every file under `dir`, sorted. A symbolic
+/// link is recorded as its target and not followed.
 pub fn snapshot_dir(dir: &std::path::Path) -> Vec<(String, Vec<u8>)> {
     fn walk(root: &std::path::Path, dir: &std::path::Path, out: &mut Vec<(String, Vec<u8>)>) {
         let Ok(entries) = std::fs::read_dir(dir) else { return };
         for e in entries.filter_map(|e| e.ok()) {
             let p = e.path();
-            if p.is_dir() {
+            let Ok(kind) = e.file_type() else { continue };
+            if kind.is_dir() {
                 walk(root, &p, out);
             } else {
                 let rel = p.strip_prefix(root).expect("under root").to_string_lossy().into_owned();
-                out.push((rel, std::fs::read(&p).unwrap_or_default()));
+                let contents = if kind.is_symlink() {
+                    format!("symlink -> {}", std::fs::read_link(&p).unwrap_or_default().display()).into_bytes()
+                } else {
+                    std::fs::read(&p).unwrap_or_default()
+                };
+                out.push((rel, contents));
             }
         }
     }

@@ -14,15 +14,15 @@ use lux_coordinator::store::Store;
 use lux_worker::client::{Answer, Client, error_text};
 use std::path::PathBuf;
 
-struct TestServer {
-    base: String,
-    data: PathBuf,
+pub(crate) struct TestServer {
+    pub(crate) base: String,
+    pub(crate) data: PathBuf,
     stop: Option<tokio::sync::oneshot::Sender<()>>,
     thread: Option<std::thread::JoinHandle<()>>,
 }
 
 impl TestServer {
-    fn start(name: &str, config: ServerConfig) -> TestServer {
+    pub(crate) fn start(name: &str, config: ServerConfig) -> TestServer {
         let data = temp_dir(name).join("data");
         let registry = Registry::open(Store::open(&data).expect("store")).expect("registry");
         let state = AppState::new(registry, &config);
@@ -45,12 +45,12 @@ impl TestServer {
         TestServer { base: format!("http://{addr}"), data, stop: Some(stop), thread: Some(thread) }
     }
 
-    fn client(&self, token: Option<&str>) -> Client {
+    pub(crate) fn client(&self, token: Option<&str>) -> Client {
         Client::new(&self.base, token.map(String::from))
     }
 
     /// Submits a small job (9 tiles × 2 batches, 20 bins) and returns its id.
-    fn small_job(&self, token: Option<&str>) -> (String, JobSpec) {
+    pub(crate) fn small_job(&self, token: Option<&str>) -> (String, JobSpec) {
         let mut spec = JobSpec { tile: 16, batch_spp: Some(2), ..Default::default() };
         spec.settings.width = 48;
         spec.settings.height = 36;
@@ -80,7 +80,7 @@ impl Drop for TestServer {
 
 /// Sends `request`, asserts the status and that the error message contains
 /// `needle`, and that the store did not change.
-fn rejected(server: &TestServer, status: u16, needle: &str, request: impl FnOnce() -> Answer) {
+pub(crate) fn rejected(server: &TestServer, status: u16, needle: &str, request: impl FnOnce() -> Answer) {
     let before = snapshot_dir(&server.data);
     let answer = request();
     let message = error_text(&answer);
@@ -90,7 +90,7 @@ fn rejected(server: &TestServer, status: u16, needle: &str, request: impl FnOnce
 }
 
 /// The chunk of unit `traced` (its tile, samples and index), carrying `bins` bins.
-fn chunk_for(spec: &JobSpec, job: &str, traced: Unit, bins: u32) -> Vec<u8> {
+pub(crate) fn chunk_for(spec: &JobSpec, job: &str, traced: Unit, bins: u32) -> Vec<u8> {
     let valid = spec.validate().expect("valid");
     let hist = if bins == valid.settings.bins().count() {
         render_unit(&valid.scene, &valid.settings, &traced).expect("render")
