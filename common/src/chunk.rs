@@ -253,7 +253,8 @@ fn decode_unguarded(bytes: &[u8], expected: &ChunkInfo) -> Result<TileHistogram,
         }
         let first = field_u64(&fields, FIELD_FIRST_BIN)?;
         let count = field_u64(&fields, FIELD_BIN_COUNT)?;
-        if count == 0 || first + count > bins as u64 {
+        // Checked: both are the sender's numbers, up to u64::MAX.
+        if count == 0 || first.checked_add(count).is_none_or(|end| end > bins as u64) {
             return Err(ChunkError::ShardCoverage { bins });
         }
         let (first, count) = (first as u32, count as u32);

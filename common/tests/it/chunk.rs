@@ -243,3 +243,30 @@ fn overlapping_shards_are_rejected() {
     });
     assert_eq!(decode_err(&bytes), ChunkError::ShardCoverage { bins: BINS });
 }
+
+/// Issue 6 (hostile input): a part whose `firstBin` or `binCount` is near
+/// u64::MAX made `first + count` overflow, a panic (caught, and reported as
+/// "the EXR decoder failed") in debug builds and a wrapped sum in release.
+/// Found by reading the decoder while writing the fuzz target; each such
+/// input must be the typed coverage error.
+#[test]
+fn issue6_shard_range_overflow_is_a_coverage_error_not_a_panic() {
+    for (first, count) in [(u64::MAX, 1), (1, u64::MAX), (u64::MAX, u64::MAX), (u32::MAX as u64, 1)] {
+        let bytes = altered(|image| {
+            let Some(AttributeValue::TextVector(fields)) =
+                image.layer_data[0].attributes.other.get_mut(&Text::from(CHUNK_ATTRIBUTE))
+            else {
+                panic!("lux.chunk attribute missing");
+            };
+            for field in fields.iter_mut() {
+                let text = field.to_string();
+                if text.starts_with("firstBin=") {
+                    *field = Text::from(format!("firstBin={first}").as_str());
+                } else if text.starts_with("binCount=") {
+                    *field = Text::from(format!("binCount={count}").as_str());
+                }
+            }
+        });
+        assert_eq!(decode_err(&bytes), ChunkError::ShardCoverage { bins: BINS }, "firstBin {first}, binCount {count}");
+    }
+}
