@@ -37,8 +37,12 @@ pub struct ServerConfig {
     pub lease_ttl: Duration,
     /// Largest request body accepted, bytes.
     pub max_body_bytes: usize,
-    /// Longest a request may take.
+    /// Longest a request may take, from its head to the last byte of the answer.
     pub request_timeout: Duration,
+    /// Longest a connection may take to send a request's head (a client
+    /// that never finishes its headers, or an idle keep-alive connection,
+    /// is closed after this).
+    pub header_timeout: Duration,
     /// Precision of the per-bin EXR outputs.
     pub exr_precision: ExrPrecision,
 }
@@ -50,6 +54,7 @@ impl Default for ServerConfig {
             lease_ttl: Duration::from_secs(30),
             max_body_bytes: 512 << 20,
             request_timeout: Duration::from_secs(300),
+            header_timeout: Duration::from_secs(30),
             exr_precision: ExrPrecision::Float,
         }
     }
@@ -167,19 +172,52 @@ pub fn router(state: AppState, config: &ServerConfig) -> Router {
 /// Serves until `shutdown` resolves, then finishes in-flight requests.
 /// Jobs found complete but not finalised (a crash during finalisation) are
 /// finalised again.
+///
+/// The accept loop is axum::serve's, plus a header-read timeout: axum::serve
+/// gives hyper no timer, so a client that never finished its request head
+/// held its connection (and a task) for ever.
 pub async fn run(
     listener: TcpListener,
     state: AppState,
     config: ServerConfig,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> std::io::Result<()> {
+    use hyper_util::rt::{TokioIo, TokioTimer};
+    use hyper_util::service::TowerToHyperService;
     for entry in state.registry.list() {
         if entry.phase() == Phase::Finalizing {
             spawn_finalize(entry, state.exr_precision);
         }
     }
     let app = router(state, &config);
-    axum::serve(listener, app).with_graceful_shutdown(shutdown).await
+    let mut http = hyper::server::conn::http1::Builder::new();
+    http.timer(TokioTimer::new()).header_read_timeout(config.header_timeout);
+    let graceful = hyper_util::server::graceful::GracefulShutdown::new();
+    let mut shutdown = std::pin::pin!(shutdown);
+    loop {
+        let stream = tokio::select! {
+            accepted = listener.accept() => match accepted {
+                Ok((stream, _)) => stream,
+                Err(e) => {
+                    // Out of file descriptors and the like: back off, as axum::serve does.
+                    tracing::warn!(error = %e, "accept failed");
+                    tokio::time::sleep(Duration::from_millis(100)).await;
+                    continue;
+                }
+            },
+            () = &mut shutdown => break,
+        };
+        let connection = http.serve_connection(TokioIo::new(stream), TowerToHyperService::new(app.clone()));
+        let connection = graceful.watch(connection);
+        tokio::spawn(async move {
+            if let Err(e) = connection.await {
+                tracing::debug!(error = %e, "connection ended with an error");
+            }
+        });
+    }
+    drop(listener);
+    graceful.shutdown().await;
+    Ok(())
 }
 
 /// Whether the presented token is the configured one, in time that depends

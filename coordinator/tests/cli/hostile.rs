@@ -239,6 +239,33 @@ fn a_stalled_body_is_cut_off_by_the_request_timeout() {
     assert_eq!(snapshot_dir(&s.data), before, "a stalled request changed the store");
 }
 
+/// A client that never finishes its request head (or never sends one) is
+/// disconnected once the header timeout (here 300 ms) passes, before any
+/// route sees it. Same loose 15 s bound; without the timeout the socket's
+/// 20 s read timeout fails the test.
+#[test]
+fn a_stalled_request_head_is_disconnected() {
+    let s =
+        TestServer::start("hostile-slow-head", ServerConfig { header_timeout: Duration::from_millis(300), ..config() });
+    let addr = s.base.trim_start_matches("http://");
+    for partial in [&b""[..], b"GET /v1/jobs HTTP/1.1\r\nHost: localhost\r\nAuthoriz"] {
+        let mut stream = TcpStream::connect(addr).expect("connect");
+        stream.set_read_timeout(Some(Duration::from_secs(20))).expect("timeout");
+        stream.write_all(partial).expect("write");
+        let started = std::time::Instant::now();
+        let mut buf = [0u8; 256];
+        match stream.read(&mut buf) {
+            Ok(n) => {
+                assert!(n == 0 || buf[..n].starts_with(b"HTTP/1.1 408"), "{:?}", String::from_utf8_lossy(&buf[..n]))
+            }
+            Err(e) => assert_eq!(e.kind(), std::io::ErrorKind::ConnectionReset, "{e} after {:?}", started.elapsed()),
+        }
+        assert!(started.elapsed() < Duration::from_secs(15), "the connection stayed open {:?}", started.elapsed());
+    }
+    // The server still answers.
+    assert_eq!(raw(&s.base, &request("GET", "/healthz", None, "", b"")).status, 200);
+}
+
 /// Everything under the test's directory: the store and, beside it, a
 /// directory with a secret that no request may read or change.
 fn outside_and_store(s: &TestServer) -> Vec<(String, Vec<u8>)> {
