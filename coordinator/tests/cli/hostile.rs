@@ -312,7 +312,7 @@ fn hostile_job_ids_and_unit_indices_reach_nothing() {
         &format!("{job}%00"),
         &format!("{job}%2F..%2F{job}"),
         &format!("..%2F{job}"),
-        &format!("{}", job.to_uppercase()),
+        &job.to_uppercase(),
         "..%2F..%2Foutside",
         &long,
     ];
