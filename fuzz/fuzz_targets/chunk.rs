@@ -25,7 +25,13 @@ fn expectation(small: bool) -> ChunkInfo {
         },
         samples: SampleRange { start: 4, count: 4 },
     };
-    ChunkInfo { job_id: "example-job".into(), unit, frame_width: 96, frame_height: 72, bins: if small { 6 } else { 120 } }
+    ChunkInfo {
+        job_id: "example-job".into(),
+        unit,
+        frame_width: 96,
+        frame_height: 72,
+        bins: if small { 6 } else { 120 },
+    }
 }
 
 fuzz_target!(|data: &[u8]| {
