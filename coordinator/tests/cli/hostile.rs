@@ -488,20 +488,30 @@ mod random_requests {
         ]
     }
 
-    /// A route's path with random parameters, and the route's method.
-    fn routed(job: String) -> impl Strategy<Value = (String, String)> {
+    /// A unit index: mostly one of the job's 18 units, so that uploads
+    /// reach the chunk decoder.
+    fn unit_segment(job: String) -> impl Strategy<Value = String> {
+        prop_oneof![3 => (0u32..18).prop_map(|u| u.to_string()), 1 => segment(job)]
+    }
+
+    /// A route's path with random parameters, and the route's method. The
+    /// real job's cancel is aimed at `victim`, a second job, so that the
+    /// job the other routes use stays open to uploads.
+    fn routed(job: String, victim: String) -> impl Strategy<Value = (String, String)> {
         (
             prop::sample::select(route_table()),
-            prop::collection::vec(segment(job.clone()), 4),
-            prop::collection::vec(segment(job), 1..4),
+            prop::collection::vec(segment(job.clone()), 2),
+            unit_segment(job.clone()),
+            prop::collection::vec(segment(job.clone()), 1..4),
         )
-            .prop_map(|(route, params, rest)| {
+            .prop_map(move |(route, params, unit, rest)| {
+                let id = if route.path.ends_with("/cancel") && params[0] == job { &victim } else { &params[0] };
                 let path = route
                     .path
                     .replace("{*path}", &rest.join("/"))
-                    .replacen("{id}", &params[0], 1)
-                    .replace("{unit}", &params[1])
-                    .replace("{lease}", &params[2]);
+                    .replacen("{id}", id, 1)
+                    .replace("{unit}", &unit)
+                    .replace("{lease}", &params[1]);
                 (route.method.to_string(), path)
             })
     }
@@ -559,17 +569,22 @@ mod random_requests {
         })
     }
 
-    fn case(job: String) -> impl Strategy<Value = Case> {
+    fn case(job: String, victim: String) -> impl Strategy<Value = Case> {
         let method = prop_oneof![
             3 => prop::sample::select(vec!["GET", "POST", "PUT"]).prop_map(String::from),
             1 => prop::sample::select(vec!["DELETE", "PATCH", "HEAD", "OPTIONS", "TRACE"]).prop_map(String::from),
             1 => "[A-Z]{1,10}",
         ];
-        // Mostly a route with its own method (to reach the handlers), else
-        // any method on a route's path or on a random path.
+        // Mostly a route with its own method (to reach the handlers), often
+        // an upload to the real job (to reach the chunk decoder), else any
+        // method on a route's path or on a random path.
+        let upload_job = job.clone();
+        let upload = unit_segment(job.clone())
+            .prop_map(move |u| ("PUT".to_string(), format!("/v1/jobs/{upload_job}/units/{u}")));
         let target = prop_oneof![
-            6 => routed(job.clone()),
-            2 => (method.clone(), routed(job).prop_map(|(_, p)| p)),
+            6 => routed(job.clone(), victim.clone()),
+            2 => upload,
+            2 => (method.clone(), routed(job, victim).prop_map(|(_, p)| p)),
             1 => (method, random_path()),
         ];
         let auth = prop_oneof![
@@ -627,7 +642,7 @@ mod random_requests {
 
     /// The changes a request may make: an authenticated create (201) adds
     /// its job's record; an authenticated cancel (200) adds its marker.
-    fn allowed(c: &Case, a: &Raw, job: &str) -> Vec<String> {
+    fn allowed(c: &Case, a: &Raw, victim: &str) -> Vec<String> {
         let route = c.path.split('?').next().unwrap_or("");
         if !matches!(c.auth, Auth::Right) || c.method != "POST" {
             return Vec::new();
@@ -636,8 +651,8 @@ mod random_requests {
             let v: serde_json::Value = serde_json::from_slice(&a.body).unwrap_or_default();
             return vec![format!("data/jobs/{}/job.json", v["id"].as_str().unwrap_or("?"))];
         }
-        if route == format!("/v1/jobs/{job}/cancel") && a.status == 200 {
-            return vec![format!("data/jobs/{job}/cancelled")];
+        if route == format!("/v1/jobs/{victim}/cancel") && a.status == 200 {
+            return vec![format!("data/jobs/{victim}/cancelled")];
         }
         Vec::new()
     }
@@ -653,7 +668,16 @@ mod random_requests {
         let config = Config { cases: CASES, failure_persistence: None, max_shrink_iters: 200, ..Config::default() };
         let mut runner = TestRunner::new_with_rng(config, TestRng::from_seed(RngAlgorithm::ChaCha, &SEED));
         let counts = std::cell::RefCell::new(std::collections::BTreeMap::<u16, u32>::new());
-        let result = runner.run(&case(job.clone()), |c| {
+        let victim = {
+            let mut spec = JobSpec { tile: 16, batch_spp: Some(2), ..Default::default() };
+            (spec.settings.width, spec.settings.height, spec.settings.spp, spec.settings.bins) = (48, 36, 4, 20);
+            spec.settings.seed = 2;
+            let a = s.client(Some(TOKEN)).post_json("/v1/jobs", &spec).expect("submit");
+            assert_eq!(a.status, 201);
+            serde_json::from_slice::<serde_json::Value>(&a.body).expect("json")["id"].as_str().expect("id").to_string()
+        };
+        let decoded = std::cell::Cell::new(0u32);
+        let result = runner.run(&case(job.clone(), victim.clone()), |c| {
             let before = outside_and_store(&s);
             let a = send(&s, &c);
             prop_assert!(
@@ -665,7 +689,7 @@ mod random_requests {
                 String::from_utf8_lossy(&a.body)
             );
             let changed = changes(&before, &outside_and_store(&s));
-            let may = allowed(&c, &a, &job);
+            let may = allowed(&c, &a, &victim);
             prop_assert!(
                 changed.iter().all(|f| may.contains(f)),
                 "{} {} ({}) changed {changed:?}",
@@ -678,15 +702,19 @@ mod random_requests {
                 return Err(TestCaseError::fail(format!("/healthz answered {} after {c:?}", health.status)));
             }
             *counts.borrow_mut().entry(a.status).or_default() += 1;
+            if c.method == "PUT" && c.path.starts_with(&format!("/v1/jobs/{job}/units/")) && a.status == 422 {
+                decoded.set(decoded.get() + 1); // a body the chunk decoder refused
+            }
             Ok(())
         });
         let counts = counts.into_inner();
-        eprintln!("random requests: statuses {counts:?}");
+        eprintln!("random requests: statuses {counts:?}, {} uploads refused by the chunk decoder", decoded.get());
         if let Err(e) = result {
             panic!("{e}");
         }
         // The generator reaches past the token check and into the handlers.
         let reached: u32 = counts.iter().filter(|(s, _)| ![401u16, 404, 405].contains(s)).map(|(_, n)| n).sum();
         assert!(reached >= CASES / 10, "only {reached} of {CASES} requests got past routing and auth: {counts:?}");
+        assert!(decoded.get() >= 50, "only {} uploads reached the chunk decoder", decoded.get());
     }
 }
