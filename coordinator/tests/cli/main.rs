@@ -3,6 +3,7 @@
 mod cluster;
 mod deploy;
 mod faults;
+mod hostile;
 mod http;
 mod load;
 mod local_render;
