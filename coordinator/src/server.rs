@@ -404,9 +404,26 @@ async fn upload_chunk(
     }
     state.counters.chunk_bytes.fetch_add(body.len() as u64, Ordering::Relaxed);
     let worker_entry = entry.clone();
-    let result = tokio::task::spawn_blocking(move || worker_entry.store.ingest(unit, &body))
-        .await
-        .map_err(|e| ApiError::Internal(e.to_string()))?;
+    let precision = state.exr_precision;
+    let result = tokio::task::spawn_blocking(move || {
+        let outcome = worker_entry.store.ingest(unit, &body);
+        // The job's completion is decided here, in the task that merged, not
+        // after the await below: a client that hangs up mid-merge (a worker
+        // killed while uploading) drops this handler, but not the merge, and
+        // the job's last unit must still start its finalisation.
+        if outcome.is_ok() && worker_entry.resume() {
+            tracing::info!(job = %worker_entry.store.job.id, "a write succeeded; job resumed");
+        }
+        if let Ok(Ingest::Merged) = outcome {
+            worker_entry.note_merge();
+            if worker_entry.begin_finalizing() {
+                spawn_finalize(worker_entry.clone(), precision);
+            }
+        }
+        outcome
+    })
+    .await
+    .map_err(|e| ApiError::Internal(e.to_string()))?;
     let outcome = match result {
         Ok(outcome) => outcome,
         Err(e) => {
@@ -429,16 +446,9 @@ async fn upload_chunk(
         }
     };
     state.leases.lock().expect("lock").release_unit(&id, unit);
-    if entry.resume() {
-        tracing::info!(job = %id, "a write succeeded; job resumed");
-    }
     let status = match outcome {
         Ingest::Merged => {
             state.counters.chunks_merged.fetch_add(1, Ordering::Relaxed);
-            entry.note_merge();
-            if entry.begin_finalizing() {
-                spawn_finalize(entry.clone(), state.exr_precision);
-            }
             UploadStatus::Merged
         }
         Ingest::Duplicate => {

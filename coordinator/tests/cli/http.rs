@@ -324,3 +324,65 @@ fn heartbeat_keeps_the_connection_alive_for_the_next_request() {
     let second = read_head(&mut stream).expect("the connection was closed after the heartbeat");
     assert!(second.starts_with("HTTP/1.1 200"), "{second}");
 }
+
+/// Regression (issue 6, seen once in `faults::killed_stalled_and_late_workers`):
+/// a worker killed while its upload is being merged drops the connection, and
+/// with it the handler waiting on the merge. The merge still completes; if it
+/// was the job's last unit, the job must still be finalised, not stay
+/// `rendering` at 100 % for ever. Here the only unit of a job is uploaded and
+/// the client hangs up (write side shut, as a dying process's socket is)
+/// while the large chunk (48 × 36 × 3000 bins; its upload takes ~0.7 s here)
+/// is being merged. A hang-up that lands before the merge starts merges
+/// nothing, and one after the answer tests nothing, so the hang-up is tried
+/// at several delays until one lands mid-merge or the job is done.
+#[test]
+fn issue6_last_unit_merged_after_the_client_hung_up_still_finalises() {
+    use std::io::Write;
+    use std::time::{Duration, Instant};
+    let s = TestServer::start("http-hangup", ServerConfig::default());
+    let mut spec = JobSpec { tile: 64, batch_spp: Some(4), ..Default::default() };
+    spec.settings.width = 48;
+    spec.settings.height = 36;
+    spec.settings.spp = 4;
+    spec.settings.bins = 3000;
+    spec.settings.dt_ps = 5.0;
+    let a = s.client(None).post_json("/v1/jobs", &spec).expect("submit");
+    assert_eq!(a.status, 201, "{}", error_text(&a));
+    let job =
+        serde_json::from_slice::<serde_json::Value>(&a.body).expect("json")["id"].as_str().expect("id").to_string();
+    let unit = spec.validate().expect("valid").units()[0];
+    let chunk = chunk_for(&spec, &job, unit, 3000);
+    let addr = s.base.trim_start_matches("http://");
+    let status = || -> serde_json::Value {
+        serde_json::from_slice(&s.client(None).get(&format!("/v1/jobs/{job}")).expect("status").body).expect("json")
+    };
+    for delay_ms in [200, 50, 400, 100, 600, 0] {
+        let mut stream = std::net::TcpStream::connect(addr).expect("connect");
+        write!(
+            stream,
+            "PUT /v1/jobs/{job}/units/0 HTTP/1.1\r\nHost: {addr}\r\nContent-Type: application/octet-stream\r\n\
+             Content-Length: {}\r\n\r\n",
+            chunk.len()
+        )
+        .expect("write head");
+        stream.write_all(&chunk).expect("write body");
+        std::thread::sleep(Duration::from_millis(delay_ms));
+        let _ = stream.shutdown(std::net::Shutdown::Both);
+        drop(stream);
+        let hung_up = Instant::now();
+        loop {
+            let st = status();
+            if st["phase"] == "done" {
+                return;
+            }
+            let waited = hung_up.elapsed();
+            if st["units_done"] == 1 {
+                assert!(waited < Duration::from_secs(20), "all units merged but the job is not finalised: {st}");
+            } else if waited > Duration::from_secs(3) {
+                break; // hung up before the merge began: nothing merged, try a later hang-up
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+    panic!("no hang-up delay led to a merge: {}", status());
+}
