@@ -7,7 +7,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 target=x86_64-unknown-linux-gnu
-tag=${1:-$(sed -n 's/^version = "\(.*\)"/\1/p' Cargo.toml | head -1)}
+tag=${1:-$(awk -F'"' '/^version = /{ print $2; exit }' Cargo.toml)}
 
 echo "== static binaries ($target, crt-static)"
 # --target keeps these flags off build scripts and proc macros, which must stay dynamic.
@@ -16,12 +16,16 @@ RUSTFLAGS="-C target-feature=+crt-static" cargo build --release --locked --targe
 
 bin=target/$target/release
 for b in lux lux-worker; do
-  if ! file_out=$(file -b "$bin/$b" 2>/dev/null); then file_out="(file(1) not installed)"; fi
-  echo "$b: $file_out"
-  if ldd "$bin/$b" > /dev/null 2>&1 && ! ldd "$bin/$b" 2>&1 | grep -q "statically linked"; then
-    echo "$b is dynamically linked; a FROM scratch image cannot run it" >&2
-    exit 1
-  fi
+  # ldd says "statically linked" (or "not a dynamic executable") for static-pie binaries.
+  linkage=$(ldd "$bin/$b" 2>&1 || true)
+  case "$linkage" in
+    *"statically linked"* | *"not a dynamic executable"*) echo "$b: statically linked" ;;
+    *)
+      echo "$b is dynamically linked; a FROM scratch image cannot run it:" >&2
+      echo "$linkage" >&2
+      exit 1
+      ;;
+  esac
 done
 
 echo "== images lux-coordinator:$tag, lux-worker:$tag"

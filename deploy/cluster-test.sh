@@ -114,7 +114,9 @@ log "submitted job $job (${job_flags[*]})"
 read -r _ total _ < <(progress "$job")
 
 read -r done _ < <(wait_for_units "$job" $((total / 5)) 120)
-victim=$(compose ps -q worker | head -1)
+# No `| head` here: with pipefail, head closing the pipe early kills the writer with SIGPIPE (status 141).
+workers=$(compose ps -q worker)
+victim=${workers%%$'\n'*}
 docker kill --signal KILL "$victim" > /dev/null
 log "SIGKILLed worker container ${victim:0:12} mid-render at $done/$total units"
 
