@@ -1,6 +1,6 @@
 //! Brute force and next-event estimation agree on the default scene (issue 2, check 4).
 
-use crate::support::{full_frame, mean_and_error, settings};
+use crate::support::{full_frame, largest_z, settings, window_statistics};
 use glam::DVec3;
 use lux_common::integrator::Estimator;
 use lux_common::render::render_unit;
@@ -19,33 +19,13 @@ fn batch_statistics(scene: &Scene, estimator: Estimator, batches: u64, batch_spp
         estimator,
         ..Default::default()
     });
-    let windows = [(0, 100), (100, 120), (120, 150), (150, 200)];
     (0..batches)
         .map(|b| {
             let curve =
                 render_unit(scene, &s, &full_frame(&s, b * batch_spp, batch_spp)).expect("render").sum_over_pixels();
-            let mut stats = Vec::new();
-            for (lo, hi) in windows {
-                for c in 0..3 {
-                    stats.push(curve[lo..hi].iter().map(|rgb| rgb[c]).sum::<f64>() / batch_spp as f64);
-                }
-            }
-            stats
+            window_statistics(&curve, batch_spp)
         })
         .collect()
-}
-
-/// The largest |z| over the 12 statistics between two estimators' batches.
-/// Batches are independent (disjoint sample indices), so each statistic's
-/// batch means are i.i.d. and the standard errors come from their spread.
-fn largest_z(a: &[Vec<f64>], b: &[Vec<f64>]) -> f64 {
-    (0..a[0].len())
-        .map(|i| {
-            let (ma, ea) = mean_and_error(&a.iter().map(|s| s[i]).collect::<Vec<_>>());
-            let (mb, eb) = mean_and_error(&b.iter().map(|s| s[i]).collect::<Vec<_>>());
-            (ma - mb).abs() / (ea * ea + eb * eb).sqrt()
-        })
-        .fold(0.0, f64::max)
 }
 
 /// Sample counts: brute 64 batches × 16 spp, NEE 64 batches × 4 spp, at

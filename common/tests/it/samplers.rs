@@ -1,6 +1,6 @@
 //! The Sobol sampler converges to the same transient render as the independent one.
 
-use crate::support::{full_frame, mean_and_error, settings};
+use crate::support::{full_frame, largest_z, settings, window_statistics};
 use lux_common::render::render_unit;
 use lux_common::sampler::Sampler;
 use lux_common::scene::Scene;
@@ -13,7 +13,6 @@ use lux_common::settings::RenderSettingsSpec;
 /// one seed would not be independent: they share one scrambled sequence).
 fn replicate_statistics(sampler: Sampler, replicates: u64, spp: u64) -> Vec<Vec<f64>> {
     let scene = Scene::gilded_room();
-    let windows = [(0, 100), (100, 120), (120, 150), (150, 200)];
     (0..replicates)
         .map(|r| {
             let s = settings(RenderSettingsSpec {
@@ -25,13 +24,7 @@ fn replicate_statistics(sampler: Sampler, replicates: u64, spp: u64) -> Vec<Vec<
                 ..Default::default()
             });
             let curve = render_unit(&scene, &s, &full_frame(&s, 0, spp)).expect("render").sum_over_pixels();
-            let mut stats = Vec::new();
-            for (lo, hi) in windows {
-                for c in 0..3 {
-                    stats.push(curve[lo..hi].iter().map(|rgb| rgb[c]).sum::<f64>() / spp as f64);
-                }
-            }
-            stats
+            window_statistics(&curve, spp)
         })
         .collect()
 }
@@ -45,18 +38,9 @@ fn replicate_statistics(sampler: Sampler, replicates: u64, spp: u64) -> Vec<Vec<
 fn sobol_and_independent_agree_on_default_scene() {
     let independent = replicate_statistics(Sampler::Independent, 48, 8);
     let sobol = replicate_statistics(Sampler::Sobol, 48, 8);
-    let z = |a: &[Vec<f64>], b: &[Vec<f64>]| {
-        (0..a[0].len())
-            .map(|i| {
-                let (ma, ea) = mean_and_error(&a.iter().map(|s| s[i]).collect::<Vec<_>>());
-                let (mb, eb) = mean_and_error(&b.iter().map(|s| s[i]).collect::<Vec<_>>());
-                (ma - mb).abs() / (ea * ea + eb * eb).sqrt()
-            })
-            .fold(0.0, f64::max)
-    };
-    let agree = z(&independent, &sobol);
+    let agree = largest_z(&independent, &sobol);
     assert!(agree < 4.5, "largest |z| {agree}");
     let biased: Vec<Vec<f64>> = sobol.iter().map(|s| s.iter().map(|v| v * 1.05).collect()).collect();
-    let power = z(&independent, &biased);
+    let power = largest_z(&independent, &biased);
     assert!(power > 4.5, "a 5 % bias should be detected; largest |z| {power}");
 }

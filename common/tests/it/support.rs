@@ -25,6 +25,33 @@ pub fn mean_and_error(values: &[f64]) -> (f64, f64) {
     (mean, (var / n).sqrt())
 }
 
+/// Twelve statistics of a frame's energy curve (per-bin RGB summed over
+/// pixels) from `spp` samples per pixel: each channel's energy per sample in
+/// four time windows of the default 200 bins (0–99, 100–119, 120–149,
+/// 150–199: before, at and after the first arrival, and the tail).
+pub fn window_statistics(curve: &[[f64; 3]], spp: u64) -> Vec<f64> {
+    let windows = [(0, 100), (100, 120), (120, 150), (150, 200)];
+    let mut stats = Vec::with_capacity(12);
+    for (lo, hi) in windows {
+        for c in 0..3 {
+            stats.push(curve[lo..hi].iter().map(|rgb| rgb[c]).sum::<f64>() / spp as f64);
+        }
+    }
+    stats
+}
+
+/// The largest |z| over the statistics of two sets of independent
+/// replicates (Welch's z, standard errors from each set's spread).
+pub fn largest_z(a: &[Vec<f64>], b: &[Vec<f64>]) -> f64 {
+    (0..a[0].len())
+        .map(|i| {
+            let (ma, ea) = mean_and_error(&a.iter().map(|s| s[i]).collect::<Vec<_>>());
+            let (mb, eb) = mean_and_error(&b.iter().map(|s| s[i]).collect::<Vec<_>>());
+            (ma - mb).abs() / (ea * ea + eb * eb).sqrt()
+        })
+        .fold(0.0, f64::max)
+}
+
 /// A closed 1 m box of quads with a small sphere light inside: every path of
 /// at most 8 segments is shorter than 8·√3 m = 13.9 m (46 ns), so a 60 ns
 /// window holds every arrival and nothing is lost off its ends. (Glass
