@@ -344,10 +344,7 @@ fn done_job(s: &TestServer) -> String {
     spec.settings.height = 16;
     spec.settings.spp = 1;
     spec.settings.bins = 4;
-    let a = s.client(Some(TOKEN)).post_json("/v1/jobs", &spec).expect("submit");
-    assert_eq!(a.status, 201);
-    let job =
-        serde_json::from_slice::<serde_json::Value>(&a.body).expect("json")["id"].as_str().expect("id").to_string();
+    let job = s.submit(&spec, Some(TOKEN));
     let unit = spec.validate().expect("valid").units()[0];
     let chunk = {
         let valid = spec.validate().expect("valid");

@@ -57,10 +57,15 @@ impl TestServer {
         spec.settings.spp = 4;
         spec.settings.bins = 20;
         spec.settings.dt_ps = 200.0;
-        let a = self.client(token).post_json("/v1/jobs", &spec).expect("submit");
+        (self.submit(&spec, token), spec)
+    }
+
+    /// Submits `spec` (asserting 201) and returns the job id.
+    pub(crate) fn submit(&self, spec: &JobSpec, token: Option<&str>) -> String {
+        let a = self.client(token).post_json("/v1/jobs", spec).expect("submit");
         assert_eq!(a.status, 201, "{}", error_text(&a));
         let v: serde_json::Value = serde_json::from_slice(&a.body).expect("json");
-        (v["id"].as_str().expect("id").to_string(), spec)
+        v["id"].as_str().expect("id").to_string()
     }
 }
 
@@ -346,10 +351,7 @@ fn issue6_last_unit_merged_after_the_client_hung_up_still_finalises() {
     spec.settings.spp = 4;
     spec.settings.bins = 3000;
     spec.settings.dt_ps = 5.0;
-    let a = s.client(None).post_json("/v1/jobs", &spec).expect("submit");
-    assert_eq!(a.status, 201, "{}", error_text(&a));
-    let job =
-        serde_json::from_slice::<serde_json::Value>(&a.body).expect("json")["id"].as_str().expect("id").to_string();
+    let job = s.submit(&spec, None);
     let unit = spec.validate().expect("valid").units()[0];
     let chunk = chunk_for(&spec, &job, unit, 3000);
     let addr = s.base.trim_start_matches("http://");
