@@ -2,7 +2,7 @@
 //! `cargo run --release -p lux-common --example paths_per_second -- [brute|nee] [SPP] [REPEATS] [sobol|independent]`.
 //! Prints one line per repeat and the median, for comparison with the original toy.
 
-use lux_common::integrator::Estimator;
+use lux_common::estimator::Estimator;
 use lux_common::job::{PlanShape, plan_units};
 use lux_common::render::render_unit;
 use lux_common::sampler::Sampler;

@@ -6,37 +6,13 @@
 //! times the refractive index it travels through). The caller turns lengths
 //! into arrival times and bins; the integrator knows nothing about time bins.
 
+use crate::estimator::PathSettings;
 use crate::material::{Lobe, Material, Rgb, ShadingPoint};
 use crate::ray::Ray;
 use crate::sampler::SampleStream;
 use crate::sampling::power_heuristic;
 use crate::scene::Scene;
 use glam::DVec3;
-use serde::{Deserialize, Serialize};
-
-/// How light is found.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "lowercase")]
-pub enum Estimator {
-    /// Only paths that hit an emitter by BSDF sampling count (the seed's
-    /// estimator; a baseline).
-    Brute,
-    /// Next-event estimation: at every diffuse vertex a shadow ray to a point
-    /// sampled on an emitter, combined with BSDF-sampled emitter hits by
-    /// multiple importance sampling (power heuristic).
-    #[default]
-    Nee,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct PathSettings {
-    pub estimator: Estimator,
-    /// Maximum number of segments from the camera; light is collected from
-    /// paths of up to `max_depth − 1` bounces.
-    pub max_depth: u32,
-    /// Russian roulette applies to continuations after bounce k for k greater than this.
-    pub russian_roulette_after: u32,
-}
 
 /// What one path did, beyond its deposits.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -64,7 +40,7 @@ pub fn trace_path(
             outcome.dropped += 1;
         }
     };
-    let nee = settings.estimator == Estimator::Nee;
+    let estimator = settings.estimator;
     let light_count = scene.lights().len();
     let light_select_pdf = if light_count > 0 { 1.0 / light_count as f64 } else { 0.0 };
 
@@ -86,12 +62,9 @@ pub fn trace_path(
 
         if let Material::Emitter { radiance } = object.material {
             if hit.hit.normal.dot(ray.dir) < 0.0 {
-                let weight = if !nee || prev_lobe == Lobe::Specular {
-                    1.0
-                } else {
-                    let pdf_light = object.shape.pdf_toward(prev_point, ray.dir, &hit.hit) * light_select_pdf;
-                    power_heuristic(prev_pdf, pdf_light)
-                };
+                let weight = estimator.emitter_hit_weight(prev_lobe == Lobe::Specular, prev_pdf, || {
+                    object.shape.pdf_toward(prev_point, ray.dir, &hit.hit) * light_select_pdf
+                });
                 emit(length_m, beta * radiance * weight);
             }
             break; // emitters absorb
@@ -103,7 +76,7 @@ pub fn trace_path(
         let sp = ShadingPoint { wo: -ray.dir, normal: hit.hit.normal };
         let point = hit.hit.point;
 
-        if nee && light_count > 0 && object.material.has_diffuse_lobe() {
+        if estimator.samples_lights() && light_count > 0 && object.material.has_diffuse_lobe() {
             let pick = ((stream.next_f64() * light_count as f64) as usize).min(light_count - 1);
             let u = stream.next_2d();
             let light_index = scene.lights()[pick];

@@ -69,7 +69,7 @@ impl JobSpec {
         let scene = self.scene.validate()?;
         let mut settings = self.settings.validate()?;
         if self.settings.auto_window {
-            let skip = scene.empty_leading_bins(&settings);
+            let skip = settings.empty_leading_bins(scene.earliest_arrival_s());
             if skip >= settings.bins().count() {
                 return Err(JobError::EmptyWindow { earliest_ns: scene.earliest_arrival_s() * 1e9 });
             }

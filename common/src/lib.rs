@@ -9,8 +9,10 @@
 //! [`chunk`] codec that carries a histogram as an OpenEXR file.
 //! [`render::render_unit`] ties them together for one [`job::Unit`].
 
+pub mod aggregate;
 pub mod camera;
 pub mod chunk;
+pub mod estimator;
 pub mod histogram;
 pub mod integrator;
 pub mod job;

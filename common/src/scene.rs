@@ -1,5 +1,6 @@
 //! Scenes: the JSON file format, its validation into an internal scene, and the built-in gilded room.
 
+use crate::aggregate::Aggregate;
 use crate::camera::Camera;
 use crate::material::{Material, Rgb};
 use crate::ray::Ray;
@@ -96,9 +97,8 @@ pub struct Scene {
     objects: Vec<Object>,
     /// Indices into `objects` of the emitters.
     lights: Vec<u32>,
-    /// The shapes again, by kind and packed, for the closest-hit loop.
-    spheres: Vec<(Sphere, u32)>,
-    quads: Vec<(Quad, u32)>,
+    /// The shapes again, in the layout the hit loops want.
+    aggregate: Aggregate,
 }
 
 /// Where a ray meets the scene.
@@ -194,15 +194,8 @@ impl SceneSpec {
             };
             objects.push(Object { name: o.name.clone(), shape, material });
         }
-        let mut spheres = Vec::new();
-        let mut quads = Vec::new();
-        for (i, o) in objects.iter().enumerate() {
-            match &o.shape {
-                Shape::Sphere(s) => spheres.push((s.clone(), i as u32)),
-                Shape::Quad(q) => quads.push((q.clone(), i as u32)),
-            }
-        }
-        Ok(Scene { spec: self.clone(), objects, lights, spheres, quads })
+        let aggregate = Aggregate::new(objects.iter().map(|o| &o.shape));
+        Ok(Scene { spec: self.clone(), objects, lights, aggregate })
     }
 }
 
@@ -252,21 +245,8 @@ impl Scene {
     /// Nearest hit along the ray with distance in (0, t_max_m).
     #[inline]
     pub fn intersect(&self, ray: &Ray, t_max_m: f64) -> Option<SceneHit> {
-        let mut best: Option<u32> = None;
-        let mut t_max = t_max_m;
-        for (sphere, i) in &self.spheres {
-            if let Some(t) = sphere.hit_distance(ray, 0.0, t_max) {
-                t_max = t;
-                best = Some(*i);
-            }
-        }
-        for (quad, i) in &self.quads {
-            if let Some(t) = quad.hit_distance(ray, 0.0, t_max) {
-                t_max = t;
-                best = Some(*i);
-            }
-        }
-        best.map(|i| SceneHit { object: i, hit: self.objects[i as usize].shape.surface_at(ray, t_max) })
+        let hit = self.aggregate.closest_hit(ray, t_max_m)?;
+        Some(SceneHit { object: hit.object, hit: self.objects[hit.object as usize].shape.surface_at(ray, hit.t_m) })
     }
 
     /// Whether anything other than object `target` lies along the ray within
@@ -276,8 +256,7 @@ impl Scene {
     /// sampled point.
     #[inline]
     pub fn occluded(&self, ray: &Ray, t_max_m: f64, target: u32) -> bool {
-        self.spheres.iter().any(|(s, i)| *i != target && s.hit_distance(ray, 0.0, t_max_m).is_some())
-            || self.quads.iter().any(|(q, i)| *i != target && q.hit_distance(ray, 0.0, t_max_m).is_some())
+        self.aggregate.any_hit(ray, t_max_m, target)
     }
 
     /// A lower bound on any path's arrival time: the straight distance from
@@ -297,19 +276,7 @@ impl Scene {
         nearest / crate::SPEED_OF_LIGHT_M_PER_S
     }
 
-    /// How many leading bins of `settings` no light can reach.
-    pub fn empty_leading_bins(&self, settings: &crate::settings::RenderSettings) -> u32 {
-        let bins = settings.bins();
-        let first = self.earliest_arrival_s() + settings.pulse().lead_s();
-        if !first.is_finite() {
-            return bins.count(); // no emitter: every bin is dark
-        }
-        let k = ((first - bins.t0_s()) / bins.dt_s()).floor();
-        // One bin of margin for rounding at the edge.
-        (k - 1.0).clamp(0.0, bins.count() as f64) as u32
-    }
-
-    /// The seed's gilded room (DESIGN.md section 3), exactly.
+    /// The default scene, the gilded room of the original toy (ARCHITECTURE.md, "The default scene").
     pub fn gilded_room() -> Scene {
         gilded_room_spec().validate().expect("the built-in scene is valid")
     }

@@ -1,6 +1,6 @@
 //! Render settings: the user-facing spec (serde, CLI) and its validated form.
 
-use crate::integrator::{Estimator, PathSettings};
+use crate::estimator::{Estimator, PathSettings};
 use crate::pulse::{Pulse, TimeBins};
 use crate::sampler::Sampler;
 use serde::{Deserialize, Serialize};
@@ -24,7 +24,7 @@ pub enum PulseShape {
 }
 
 /// Render settings as written by a user (JSON or CLI flags). Every field
-/// has the seed's default. Times are picoseconds.
+/// has the original toy's default. Times are picoseconds.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RenderSettingsSpec {
@@ -96,7 +96,7 @@ pub struct RenderSettings {
     path: PathSettings,
 }
 
-/// Russian roulette starts after this many bounces (the seed's default).
+/// Russian roulette starts after this many bounces (the original toy's default).
 pub const RUSSIAN_ROULETTE_AFTER_BOUNCES: u32 = 3;
 
 impl RenderSettingsSpec {
@@ -156,6 +156,19 @@ impl RenderSettings {
         spec.bins -= skip;
         spec.auto_window = false;
         spec.validate().expect("a narrower window of valid settings is valid")
+    }
+
+    /// How many leading bins no light can reach, when the earliest possible
+    /// arrival (pulse centre) is `earliest_arrival_s` (infinite: no emitter).
+    pub fn empty_leading_bins(&self, earliest_arrival_s: f64) -> u32 {
+        let bins = self.bins();
+        let first = earliest_arrival_s + self.pulse().lead_s();
+        if !first.is_finite() {
+            return bins.count(); // no emitter: every bin is dark
+        }
+        let k = ((first - bins.t0_s()) / bins.dt_s()).floor();
+        // One bin of margin for rounding at the edge.
+        (k - 1.0).clamp(0.0, bins.count() as f64) as u32
     }
 
     pub fn spec(&self) -> &RenderSettingsSpec {

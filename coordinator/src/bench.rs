@@ -19,8 +19,8 @@
 //! are independent, so their squared errors add).
 
 use crate::store::{StoreError, atomic_write};
+use lux_common::estimator::Estimator;
 use lux_common::histogram::TileHistogram;
-use lux_common::integrator::Estimator;
 use lux_common::job::{JobError, JobSpec, SampleRange, TileRect, Unit, ValidJob};
 use lux_common::material::{Material, reflect};
 use lux_common::ray::Ray;

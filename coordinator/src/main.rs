@@ -2,7 +2,7 @@
 
 use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
-use lux_common::integrator::Estimator;
+use lux_common::estimator::Estimator;
 use lux_common::sampler::Sampler;
 use lux_common::scene::{SceneSpec, gilded_room_spec};
 use lux_common::settings::{PulseShape, RenderSettingsSpec};

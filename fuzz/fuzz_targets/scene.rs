@@ -18,7 +18,7 @@ fuzz_target!(|data: &[u8]| {
     if let Ok(spec) = serde_json::from_slice::<JobSpec>(data) {
         if let Ok(valid) = spec.validate() {
             let _ = valid.tile_count();
-            let _ = valid.scene.empty_leading_bins(&valid.settings);
+            let _ = valid.settings.empty_leading_bins(valid.scene.earliest_arrival_s());
         }
     }
 });

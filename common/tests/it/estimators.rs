@@ -2,7 +2,7 @@
 
 use crate::support::{full_frame, largest_z, settings, window_statistics};
 use glam::DVec3;
-use lux_common::integrator::Estimator;
+use lux_common::estimator::Estimator;
 use lux_common::render::render_unit;
 use lux_common::scene::{MaterialSpec, Scene, gilded_room_spec};
 use lux_common::settings::RenderSettingsSpec;

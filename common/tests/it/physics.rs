@@ -3,7 +3,7 @@
 use crate::support::{closed_box, full_frame, mean_and_error, settings};
 use glam::DVec3;
 use lux_common::SPEED_OF_LIGHT_M_PER_S as C;
-use lux_common::integrator::Estimator;
+use lux_common::estimator::Estimator;
 use lux_common::render::{render_unit, render_unit_steady};
 use lux_common::scene::{Scene, SceneSpec};
 use lux_common::settings::{PulseShape, RenderSettingsSpec};

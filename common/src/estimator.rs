@@ -1,0 +1,53 @@
+//! How a path finds light: the estimator strategy and the path-length limits the integrator obeys.
+
+use serde::{Deserialize, Serialize};
+
+/// How light is found. The integrator asks the estimator two questions
+/// (sample a light here? how much does an emitter hit count?) instead of
+/// branching on a flag, so a new strategy is one new variant.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Estimator {
+    /// Only paths that hit an emitter by BSDF sampling count (the original
+    /// toy's estimator; a baseline).
+    Brute,
+    /// Next-event estimation: at every diffuse vertex a shadow ray to a point
+    /// sampled on an emitter, combined with BSDF-sampled emitter hits by
+    /// multiple importance sampling (power heuristic).
+    #[default]
+    Nee,
+}
+
+impl Estimator {
+    /// Whether a shadow ray to a sampled light point is traced at a vertex
+    /// with a diffuse lobe.
+    #[inline]
+    pub fn samples_lights(self) -> bool {
+        self == Estimator::Nee
+    }
+
+    /// The MIS weight of an emitter found by BSDF sampling, given the
+    /// previous vertex's lobe was specular (`after_specular`), the BSDF's pdf
+    /// of the direction and the light sampler's pdf of the same point
+    /// (solid angle, light choice included). `pdf_light` is only called when
+    /// the light sampler could have produced the point.
+    #[inline]
+    pub fn emitter_hit_weight(self, after_specular: bool, pdf_bsdf: f64, pdf_light: impl FnOnce() -> f64) -> f64 {
+        match self {
+            Estimator::Brute => 1.0,
+            Estimator::Nee if after_specular => 1.0,
+            Estimator::Nee => crate::sampling::power_heuristic(pdf_bsdf, pdf_light()),
+        }
+    }
+}
+
+/// What bounds a path: the estimator and the depth limits.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PathSettings {
+    pub estimator: Estimator,
+    /// Maximum number of segments from the camera; light is collected from
+    /// paths of up to `max_depth − 1` bounces.
+    pub max_depth: u32,
+    /// Russian roulette applies to continuations after bounce k for k greater than this.
+    pub russian_roulette_after: u32,
+}
