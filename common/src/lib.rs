@@ -25,7 +25,6 @@ pub mod sampling;
 pub mod scene;
 pub mod settings;
 pub mod shape;
-pub mod wire;
 
 /// Speed of light in vacuum, metres per second (exact, by definition of the metre).
 pub const SPEED_OF_LIGHT_M_PER_S: f64 = 299_792_458.0;

@@ -16,11 +16,11 @@
 //! start, middle and end (and the peak of samples every 250 ms), and checks
 //! that every upload answered "merged" is counted by the coordinator.
 
+use lux_api::wire::{LeaseGrant, LeaseRequest, UploadReply, UploadStatus};
+use lux_api::{Answer, Client, error_text};
 use lux_common::chunk::{ChunkInfo, encode_chunk};
 use lux_common::histogram::TileHistogram;
 use lux_common::job::JobSpec;
-use lux_common::wire::{LeaseGrant, LeaseRequest, UploadReply, UploadStatus};
-use lux_worker::client::{Answer, Client, error_text};
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -28,7 +28,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 /// Records an unexpected answer (the first few are printed at the end).
-fn note_error(errors: &Mutex<Vec<String>>, t0: Instant, kind: &str, answer: &Result<Answer, ureq::Error>) {
+fn note_error(errors: &Mutex<Vec<String>>, t0: Instant, kind: &str, answer: &Result<Answer, lux_api::TransportError>) {
     let at = t0.elapsed().as_secs_f64();
     let text = match answer {
         Ok(a) => format!("{at:.1} s: {kind}: HTTP {}: {}", a.status, error_text(a)),

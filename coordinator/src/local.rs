@@ -1,7 +1,8 @@
 //! The local render: coordinator and worker in one process, through the same store and chunk path as a cluster.
 
-use crate::finalize::{ExrPrecision, FinalReport, finalize, write_render_record};
+use crate::finalize::{ExrPrecision, FinalReport};
 use crate::job::JobSpec;
+use crate::state::{Coordinator, CoordinatorConfig, Registry};
 use crate::store::Store;
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -42,7 +43,11 @@ pub struct LocalSummary {
 pub fn render_local(spec: &JobSpec, options: &LocalOptions) -> anyhow::Result<LocalSummary> {
     let store =
         Store::open(&options.data).with_context(|| format!("opening the store at {}", options.data.display()))?;
-    let job = store.create_job(spec)?;
+    let registry = Registry::open(store).context("loading the store's jobs")?;
+    let coordinator =
+        Coordinator::new(registry, CoordinatorConfig { exr_precision: options.precision, ..Default::default() });
+    let (entry, _) = coordinator.submit(spec)?;
+    let job = &entry.store;
     let missing = job.missing_units();
     let (done_before, total) = job.progress();
     tracing::info!(job = %job.job.id, units = total, resumed = done_before, "rendering locally");
@@ -63,7 +68,7 @@ pub fn render_local(spec: &JobSpec, options: &LocalOptions) -> anyhow::Result<Lo
         let ingester = scope.spawn(|| -> anyhow::Result<()> {
             for (unit, hist) in receiver {
                 let bytes = encode_chunk(&hist, &job.chunk_info(&unit), job.shard_bins())?;
-                job.ingest(unit.index, &bytes)?;
+                coordinator.upload(&job.job.id, unit.index, &bytes, None)?;
                 bar.inc(1);
             }
             Ok(())
@@ -80,12 +85,22 @@ pub fn render_local(spec: &JobSpec, options: &LocalOptions) -> anyhow::Result<Lo
     })?;
     let render_seconds = started.elapsed().as_secs_f64();
     bar.set_message("finalising");
-    let finalize_started = Instant::now();
-    let report = finalize(&job, &options.out, options.precision, options.video)?;
-    let finalize_seconds = finalize_started.elapsed().as_secs_f64();
+    // A store already complete (a rerun after a crash in finalisation, or of
+    // a finished render) has no upload left to complete it.
+    entry.begin_finalizing();
+    let (peak_rss, finalize_time) = (std::cell::Cell::new(None), std::cell::Cell::new(0.0));
+    let report = entry.finalize_into(&options.out, options.precision, options.video, |_, finalize_seconds| {
+        peak_rss.set(peak_rss_bytes());
+        finalize_time.set(finalize_seconds);
+        serde_json::json!({
+            "timings": { "render_seconds": render_seconds, "finalize_seconds": finalize_seconds },
+            "local": { "units_resumed": done_before, "camera_paths_traced_this_run": paths },
+            "peak_rss_bytes": peak_rss.get(),
+        })
+    })?;
     bar.finish_and_clear();
-
-    let summary = LocalSummary {
+    let finalize_seconds = finalize_time.get();
+    Ok(LocalSummary {
         job_id: job.job.id.clone(),
         units_total: total,
         units_resumed: done_before,
@@ -93,21 +108,10 @@ pub fn render_local(spec: &JobSpec, options: &LocalOptions) -> anyhow::Result<Lo
         render_seconds,
         finalize_seconds,
         paths_per_second: if render_seconds > 0.0 { paths as f64 / render_seconds } else { 0.0 },
-        peak_rss_bytes: peak_rss_bytes(),
+        peak_rss_bytes: peak_rss.get(),
         out: options.out.clone(),
         report,
-    };
-    write_render_record(
-        &options.out,
-        &job,
-        &summary.report,
-        serde_json::json!({
-            "timings": { "render_seconds": render_seconds, "finalize_seconds": finalize_seconds },
-            "local": { "units_resumed": done_before, "camera_paths_traced_this_run": paths },
-            "peak_rss_bytes": summary.peak_rss_bytes,
-        }),
-    )?;
-    Ok(summary)
+    })
 }
 
 /// Peak resident set size of this process (Linux `VmHWM`).

@@ -2,7 +2,7 @@
 
 use crate::{WorkerConfig, default_name, install_signal_handlers, run};
 use anyhow::Context;
-use std::path::{Path, PathBuf};
+use lux_api::ConnectArgs;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
@@ -10,15 +10,8 @@ use std::time::Duration;
 /// Worker flags. Every flag can also be set by the environment variable named in brackets.
 #[derive(Debug, Clone, clap::Args)]
 pub struct WorkerArgs {
-    /// Coordinator base URL.
-    #[arg(long, env = "LUX_COORDINATOR", default_value = "http://127.0.0.1:7878")]
-    pub coordinator: String,
-    /// Bearer token (required by coordinators not on loopback).
-    #[arg(long, env = "LUX_TOKEN", hide_env_values = true, conflicts_with = "token_file")]
-    pub token: Option<String>,
-    /// Read the bearer token from this file (a Docker or Kubernetes secret); surrounding whitespace is ignored.
-    #[arg(long = "token-file", env = "LUX_TOKEN_FILE")]
-    pub token_file: Option<PathBuf>,
+    #[command(flatten)]
+    pub connect: ConnectArgs,
     /// Tracing threads (default: all cores).
     #[arg(long, env = "LUX_THREADS")]
     pub threads: Option<usize>,
@@ -38,8 +31,8 @@ pub fn run_worker(args: &WorkerArgs) -> anyhow::Result<()> {
     let stop = Arc::new(AtomicBool::new(false));
     install_signal_handlers(&stop).context("installing signal handlers")?;
     let config = WorkerConfig {
-        coordinator: args.coordinator.clone(),
-        token: resolve_token(args.token.as_deref(), args.token_file.as_deref())?,
+        coordinator: args.connect.coordinator.clone(),
+        token: args.connect.token()?,
         name: args.name.clone().unwrap_or_else(default_name),
         max_backoff: Duration::from_secs_f64(args.max_backoff_s.clamp(0.01, 60.0)),
     };
@@ -55,47 +48,4 @@ pub fn run_worker(args: &WorkerArgs) -> anyhow::Result<()> {
         stats.units_uploaded, stats.duplicates, stats.rejected
     );
     Ok(())
-}
-
-/// The bearer token from `--token` or `--token-file` (at most one is given; clap enforces it).
-/// An empty `--token` means none; an unreadable or empty token file is an error, because an
-/// operator who names a secret file expects it to be used.
-pub fn resolve_token(token: Option<&str>, token_file: Option<&Path>) -> anyhow::Result<Option<String>> {
-    if let Some(path) = token_file {
-        let text =
-            std::fs::read_to_string(path).with_context(|| format!("reading the token file {}", path.display()))?;
-        let token = text.trim();
-        if token.is_empty() {
-            anyhow::bail!("the token file {} is empty", path.display());
-        }
-        if token.chars().any(|c| c.is_control() || c == ' ') {
-            anyhow::bail!("the token file {} holds more than one line or word", path.display());
-        }
-        return Ok(Some(token.to_string()));
-    }
-    Ok(token.filter(|t| !t.is_empty()).map(str::to_string))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::resolve_token;
-
-    #[test]
-    fn token_file_is_trimmed_and_checked() {
-        let dir = std::env::temp_dir().join(format!("lux-token-test-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).expect("temp dir");
-        let file = dir.join("token");
-        std::fs::write(&file, "s3cret\n").expect("write");
-        assert_eq!(resolve_token(None, Some(&file)).expect("ok").as_deref(), Some("s3cret"));
-        std::fs::write(&file, "  \n").expect("write");
-        let empty = resolve_token(None, Some(&file)).expect_err("empty file");
-        assert!(empty.to_string().contains("is empty"), "{empty}");
-        std::fs::write(&file, "one\ntwo\n").expect("write");
-        assert!(resolve_token(None, Some(&file)).is_err());
-        let missing = resolve_token(None, Some(&dir.join("nope"))).expect_err("missing file");
-        assert!(format!("{missing:#}").contains("nope"), "{missing:#}");
-        assert_eq!(resolve_token(Some(""), None).expect("ok"), None);
-        assert_eq!(resolve_token(Some("t"), None).expect("ok").as_deref(), Some("t"));
-        std::fs::remove_dir_all(&dir).expect("cleanup");
-    }
 }

@@ -7,18 +7,17 @@
 //! so a late or repeated upload is harmless.
 
 use anyhow::Context;
+use lux_api::wire::{LeaseGrant, LeaseRequest, UploadReply, UploadStatus};
 use lux_common::chunk::{ChunkInfo, encode_chunk};
 use lux_common::job::{JobSpec, ValidJob};
 use lux_common::render::render_unit;
-use lux_common::wire::{LeaseGrant, LeaseRequest, UploadReply};
 use std::collections::HashMap;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 pub mod cli;
-pub mod client;
-use client::{Client, error_text};
+use lux_api::{Client, error_text};
 
 #[derive(Debug, Clone)]
 pub struct WorkerConfig {
@@ -175,7 +174,7 @@ fn upload(
         match client.put_bytes_as(&path, chunk, Some(config.name.as_str())) {
             Ok(a) if a.status == 200 => {
                 match serde_json::from_slice::<UploadReply>(&a.body) {
-                    Ok(r) if r.status == lux_common::wire::UploadStatus::Duplicate => stats.duplicates += 1,
+                    Ok(r) if r.status == UploadStatus::Duplicate => stats.duplicates += 1,
                     _ => {}
                 }
                 stats.units_uploaded += 1;

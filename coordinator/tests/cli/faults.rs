@@ -6,11 +6,11 @@
 
 use crate::cluster::{BIGGER, fetch, local_reference, submit};
 use crate::support::*;
+use lux_api::wire::{LeaseGrant, LeaseRequest};
+use lux_api::{Client, error_text};
 use lux_common::chunk::{ChunkInfo, encode_chunk};
 use lux_common::job::JobSpec;
 use lux_common::render::render_unit;
-use lux_common::wire::{LeaseGrant, LeaseRequest};
-use lux_worker::client::{Client, error_text};
 use std::path::Path;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -355,7 +355,7 @@ fn full_disk_pauses_the_job_and_it_resumes_when_space_is_freed() {
     assert!(temp_files(&data).is_empty(), "temporary files left: {:?}", temp_files(&data));
     for ((shard, tile), _) in accumulator_units(&data, &job) {
         let bytes = std::fs::read(data.join("jobs").join(&job).join("acc").join(&shard).join(&tile)).expect("read");
-        lux_coordinator::accumulator::Accumulator::decode(&bytes).expect("every accumulator is whole");
+        lux_coordinator::store::Accumulator::decode(&bytes).expect("every accumulator is whole");
     }
     assert_eq!(status(port, &job)["phase"], "paused");
 

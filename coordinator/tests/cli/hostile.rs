@@ -7,7 +7,7 @@
 use crate::cluster::snapshot_dir;
 use crate::http::TestServer;
 use lux_common::job::JobSpec;
-use lux_coordinator::server::{OPENAPI, RouteInfo, ServerConfig, route_table};
+use lux_coordinator::service::{OPENAPI, RouteInfo, ServerConfig, route_table};
 use std::io::{Read, Write};
 use std::net::TcpStream;
 use std::time::Duration;

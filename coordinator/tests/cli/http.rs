@@ -4,14 +4,14 @@
 
 use crate::cluster::snapshot_dir;
 use crate::support::temp_dir;
+use lux_api::{Answer, Client, error_text};
 use lux_common::chunk::{ChunkInfo, encode_chunk};
 use lux_common::histogram::TileHistogram;
 use lux_common::job::{JobSpec, TileRect, Unit};
 use lux_common::render::render_unit;
-use lux_coordinator::registry::Registry;
-use lux_coordinator::server::{AppState, ServerConfig, run};
+use lux_coordinator::service::{AppState, ServerConfig, run};
+use lux_coordinator::state::Registry;
 use lux_coordinator::store::Store;
-use lux_worker::client::{Answer, Client, error_text};
 use std::path::PathBuf;
 
 pub(crate) struct TestServer {

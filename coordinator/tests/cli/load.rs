@@ -3,9 +3,9 @@
 //! generator is `coordinator/examples/load.rs` (not part of the test run).
 
 use crate::support::*;
+use lux_api::error_text;
+use lux_api::wire::{LeaseGrant, LeaseRequest};
 use lux_common::job::JobSpec;
-use lux_common::wire::{LeaseGrant, LeaseRequest};
-use lux_worker::client::error_text;
 use std::time::{Duration, Instant};
 
 /// A tiny job: one 8×8 tile, 2 batches of 1 spp (2 units), 4 bins.

@@ -1,6 +1,6 @@
 //! Helpers for the end-to-end tests: temp dirs, the binary, real coordinator and worker processes.
 
-use lux_worker::client::Client;
+use lux_api::Client;
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -191,7 +191,7 @@ pub fn accumulator_units(data: &Path, job: &str) -> Vec<((String, String), Vec<u
                 continue;
             }
             let file = std::fs::File::open(tile.path()).expect("accumulator");
-            let header = lux_coordinator::accumulator::Accumulator::read_header(std::io::BufReader::new(file))
+            let header = lux_coordinator::store::Accumulator::read_header(std::io::BufReader::new(file))
                 .expect("readable accumulator header");
             out.push(((shard.file_name().to_string_lossy().into_owned(), name), header.units));
         }

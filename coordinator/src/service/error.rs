@@ -1,10 +1,12 @@
 //! The HTTP API's one error type: 4xx say what was wrong, 5xx stay generic and are logged.
 
+use crate::state::OpError;
 use crate::store::StoreError;
 use axum::Json;
+use axum::extract::rejection::JsonRejection;
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
-use lux_common::wire::ErrorBody;
+use lux_api::wire::ErrorBody;
 
 #[derive(Debug)]
 pub enum ApiError {
@@ -53,4 +55,28 @@ impl From<StoreError> for ApiError {
             other => ApiError::Internal(other.to_string()),
         }
     }
+}
+
+impl From<OpError> for ApiError {
+    fn from(e: OpError) -> ApiError {
+        match e {
+            OpError::NotFound(m) => ApiError::NotFound(m),
+            OpError::Conflict(m) => ApiError::Conflict(m),
+            OpError::Unprocessable(m) => ApiError::Unprocessable(m),
+            OpError::DiskFull(m) => ApiError::InsufficientStorage(m),
+            OpError::Store(e) => e.into(),
+            OpError::Finalize(e) => ApiError::Internal(e.to_string()),
+        }
+    }
+}
+
+/// A JSON body, or the 4xx that says what is wrong with it.
+pub(super) fn json_body<T>(body: Result<axum::Json<T>, JsonRejection>) -> Result<T, ApiError> {
+    body.map(|axum::Json(v)| v).map_err(|e| match e {
+        JsonRejection::JsonDataError(e) => ApiError::Unprocessable(format!("invalid job: {}", e.body_text())),
+        // A body without a Content-Length that runs past the limit is cut
+        // off while buffering: that is a 413, not malformed JSON.
+        other if other.status() == StatusCode::PAYLOAD_TOO_LARGE => ApiError::PayloadTooLarge(other.body_text()),
+        other => ApiError::BadRequest(other.body_text()),
+    })
 }

@@ -1,8 +1,8 @@
 //! Worker leases: who is tracing which unit, until when; and which workers a job no longer trusts.
 //! Pure bookkeeping; the caller passes the time.
 
+use lux_api::wire::BlockedWorker;
 use lux_common::job::Unit;
-use serde::Serialize;
 use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
@@ -13,16 +13,6 @@ pub struct Lease {
     pub unit: Unit,
     pub worker: String,
     pub expires: Instant,
-}
-
-/// A worker a job stopped leasing to, and why (`GET /v1/jobs/{id}` lists them).
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
-pub struct BlockedWorker {
-    pub worker: String,
-    /// Rejected uploads of this worker for this job.
-    pub failures: u32,
-    /// The last rejection's message.
-    pub reason: String,
 }
 
 #[derive(Debug, Default)]

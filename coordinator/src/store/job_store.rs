@@ -1,139 +1,14 @@
-//! The data directory: jobs, their time-bin-sharded accumulators, atomic writes and recovery.
-//!
-//! ```text
-//! DATA/jobs/<id>/job.json                   the job record, written once
-//! DATA/jobs/<id>/acc/s<shard>/t<tile>.acc   one accumulator per (shard, tile)
-//! DATA/jobs/<id>/cancelled                  present once cancelled
-//! ```
-//!
-//! Every file is written to a temporary name, fsynced, and renamed into
-//! place, so a crash leaves either the old or the new accumulator, never a
-//! half-merged one. Each
-//! accumulator lists the units merged into it, so a unit is merged into a
-//! shard at most once even if it is uploaded twice or the process dies
-//! between shards; on open, a job's progress is rebuilt from those lists.
+//! One job's durable state: its record, its accumulators, which units they hold, and merging a chunk into them.
 
-use crate::accumulator::{Accumulator, AccumulatorError, AccumulatorHeader};
-use crate::job::{Job, JobError, JobSpec};
-use lux_common::chunk::{ChunkError, ChunkInfo, decode_chunk};
+use super::accumulator::{Accumulator, AccumulatorHeader};
+use super::files::{atomic_write, io, replace_file};
+use super::{JobRecord, StoreError};
+use crate::job::Job;
+use lux_common::chunk::{ChunkInfo, decode_chunk};
 use lux_common::job::Unit;
-use serde::{Deserialize, Serialize};
 use std::fs;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
-use std::sync::atomic::{AtomicU64, Ordering};
-
-/// Default memory budget for one full-frame shard (W × H × bins-per-shard × 3 × f64).
-pub const DEFAULT_SHARD_BUDGET_BYTES: u64 = 256 << 20;
-
-#[derive(Debug, thiserror::Error)]
-pub enum StoreError {
-    #[error("{0}")]
-    InvalidJob(#[from] JobError),
-    #[error("job {0} not found")]
-    UnknownJob(String),
-    #[error("unit {unit} is not in job {job} (which has {units} units)")]
-    UnknownUnit { job: String, unit: u32, units: usize },
-    #[error("job {0} is cancelled")]
-    Cancelled(String),
-    #[error("chunk rejected: {0}")]
-    Chunk(#[from] ChunkError),
-    #[error("{path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
-    #[error("{path}: {source}")]
-    Accumulator { path: PathBuf, source: AccumulatorError },
-    #[error("{path}: does not belong to this job or tile")]
-    ForeignAccumulator { path: PathBuf },
-    #[error("{path}: job record is unreadable: {reason}")]
-    Record { path: PathBuf, reason: String },
-}
-
-impl StoreError {
-    /// Whether the data directory's file system is out of space (or quota),
-    /// which clears once space is freed: the job pauses instead of failing.
-    pub fn is_disk_full(&self) -> bool {
-        match self {
-            StoreError::Io { source, .. } => is_disk_full(source),
-            _ => false,
-        }
-    }
-
-    /// Whether the request was at fault (a 4xx), as opposed to the store.
-    pub fn is_client_error(&self) -> bool {
-        matches!(
-            self,
-            StoreError::InvalidJob(_)
-                | StoreError::UnknownJob(_)
-                | StoreError::UnknownUnit { .. }
-                | StoreError::Cancelled(_)
-                | StoreError::Chunk(_)
-        )
-    }
-}
-
-/// ENOSPC or EDQUOT.
-pub fn is_disk_full(e: &std::io::Error) -> bool {
-    matches!(e.kind(), std::io::ErrorKind::StorageFull | std::io::ErrorKind::QuotaExceeded)
-        || matches!(e.raw_os_error(), Some(28 | 122))
-}
-
-fn io(path: &Path) -> impl FnOnce(std::io::Error) -> StoreError + '_ {
-    move |source| StoreError::Io { path: path.to_path_buf(), source }
-}
-
-/// Writes `bytes` to `path` atomically: temporary file, fsync, rename, fsync
-/// of the directory (so the new name itself survives a power failure).
-pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
-    write_replacing(path, bytes, true)
-}
-
-/// Like [`atomic_write`] without the directory fsync: after a power failure
-/// the path holds the old or the new contents, whole. For files whose loss
-/// is recovered by redoing work: an accumulator carries its own unit list,
-/// so a lost rename only means those units are traced again; outputs are
-/// rewritten when `render.json` is missing. The directory fsync per
-/// accumulator cost a large share of the ingest time.
-pub fn replace_file(path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
-    write_replacing(path, bytes, false)
-}
-
-fn write_replacing(path: &Path, bytes: &[u8], sync_dir: bool) -> Result<(), StoreError> {
-    static COUNTER: AtomicU64 = AtomicU64::new(0);
-    let dir = path.parent().expect("store paths have a parent");
-    fs::create_dir_all(dir).map_err(io(dir))?;
-    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("file");
-    let tmp = dir.join(format!(".{name}.tmp-{}-{}", std::process::id(), COUNTER.fetch_add(1, Ordering::Relaxed)));
-    let result = (|| {
-        let mut f = fs::File::create(&tmp).map_err(io(&tmp))?;
-        f.write_all(bytes).map_err(io(&tmp))?;
-        f.sync_all().map_err(io(&tmp))?;
-        fs::rename(&tmp, path).map_err(io(path))?;
-        if sync_dir {
-            fs::File::open(dir).and_then(|d| d.sync_all()).map_err(io(dir))?;
-        }
-        Ok(())
-    })();
-    if result.is_err() {
-        let _ = fs::remove_file(&tmp);
-    }
-    result
-}
-
-/// What is stored about a job besides its accumulators.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-struct JobRecord {
-    spec: JobSpec,
-    /// Bins per shard, fixed at creation (the accumulator files depend on it).
-    shard_bins: u32,
-    /// Creation time, milliseconds since the Unix epoch (orders the queue).
-    #[serde(default)]
-    created_unix_ms: u64,
-    /// Place in the queue among jobs created in the same millisecond (the
-    /// registry's submission order, so a restart keeps the order).
-    #[serde(default)]
-    queue_seq: u64,
-}
 
 /// The result of handing a chunk to a job.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -186,79 +61,8 @@ impl Done {
     }
 }
 
-/// The data directory.
-#[derive(Debug, Clone)]
-pub struct Store {
-    root: PathBuf,
-    shard_budget_bytes: u64,
-}
-
-impl Store {
-    pub fn open(root: impl Into<PathBuf>) -> Result<Store, StoreError> {
-        Store::with_shard_budget(root, DEFAULT_SHARD_BUDGET_BYTES)
-    }
-
-    pub fn with_shard_budget(root: impl Into<PathBuf>, shard_budget_bytes: u64) -> Result<Store, StoreError> {
-        let root = root.into();
-        let jobs = root.join("jobs");
-        fs::create_dir_all(&jobs).map_err(io(&jobs))?;
-        Ok(Store { root, shard_budget_bytes })
-    }
-
-    fn job_dir(&self, id: &str) -> PathBuf {
-        self.root.join("jobs").join(id)
-    }
-
-    /// Creates the job, or opens it if the same spec was submitted before.
-    pub fn create_job(&self, spec: &JobSpec) -> Result<JobStore, StoreError> {
-        self.create_job_queued(spec, 0)
-    }
-
-    /// As [`Store::create_job`], recording the job's place in the queue.
-    pub fn create_job_queued(&self, spec: &JobSpec, queue_seq: u64) -> Result<JobStore, StoreError> {
-        let job = Job::new(spec)?;
-        let dir = self.job_dir(&job.id);
-        let record_path = dir.join("job.json");
-        if !record_path.exists() {
-            let per_bin = job.settings.width() as u64 * job.settings.height() as u64 * 3 * 8;
-            let shard_bins = (self.shard_budget_bytes / per_bin).clamp(1, job.settings.bins().count() as u64) as u32;
-            let created_unix_ms =
-                std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_millis() as u64);
-            let record = JobRecord { spec: spec.clone(), shard_bins, created_unix_ms, queue_seq };
-            atomic_write(&record_path, &serde_json::to_vec_pretty(&record).expect("a record serialises"))?;
-        }
-        JobStore::open(dir)
-    }
-
-    /// Opens an existing job.
-    pub fn open_job(&self, id: &str) -> Result<JobStore, StoreError> {
-        // Ids are hex hashes; anything else cannot name a job (and cannot escape the directory).
-        if id.is_empty() || !id.bytes().all(|b| b.is_ascii_hexdigit()) {
-            return Err(StoreError::UnknownJob(id.to_string()));
-        }
-        let dir = self.job_dir(id);
-        if !dir.join("job.json").exists() {
-            return Err(StoreError::UnknownJob(id.to_string()));
-        }
-        JobStore::open(dir)
-    }
-
-    /// Every job in the directory, oldest id first.
-    pub fn job_ids(&self) -> Result<Vec<String>, StoreError> {
-        let jobs = self.root.join("jobs");
-        let mut ids: Vec<String> = fs::read_dir(&jobs)
-            .map_err(io(&jobs))?
-            .filter_map(|e| e.ok())
-            .filter(|e| e.path().join("job.json").exists())
-            .filter_map(|e| e.file_name().to_str().map(String::from))
-            .collect();
-        ids.sort();
-        Ok(ids)
-    }
-}
-
 impl JobStore {
-    fn open(dir: PathBuf) -> Result<JobStore, StoreError> {
+    pub(super) fn open(dir: PathBuf) -> Result<JobStore, StoreError> {
         let record_path = dir.join("job.json");
         let text = fs::read(&record_path).map_err(io(&record_path))?;
         let record: JobRecord = serde_json::from_slice(&text)

@@ -1,0 +1,132 @@
+//! The JSON bodies of `/v1`, requests and answers, as both ends read and write them.
+
+use lux_common::job::Unit;
+use serde::{Deserialize, Serialize};
+
+/// `POST /v1/leases` body.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LeaseRequest {
+    /// A name for logs and metrics (host name, pod name).
+    pub worker: String,
+}
+
+/// `POST /v1/leases` answer when there is work.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LeaseGrant {
+    pub lease_id: String,
+    pub job_id: String,
+    pub unit: Unit,
+    /// Bins per part of the EXR chunk to upload.
+    pub shard_bins: u32,
+    /// Seconds the lease lives without a heartbeat.
+    pub ttl_seconds: f64,
+}
+
+/// `PUT /v1/jobs/{id}/units/{unit}` answer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum UploadStatus {
+    /// The unit's samples are now in the job's volume.
+    Merged,
+    /// The unit was already merged; nothing changed.
+    Duplicate,
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct UploadReply {
+    pub status: UploadStatus,
+}
+
+/// Every error answer: a message a person can act on.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ErrorBody {
+    pub error: String,
+}
+
+/// A job's phase, as the API names it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Phase {
+    /// Units are being traced.
+    Rendering,
+    /// The data disk is full: uploads are refused (507) and no units are
+    /// leased but a probe; rendering resumes by itself after the next upload
+    /// that fits.
+    Paused,
+    /// Every unit is merged; outputs are being written.
+    Finalizing,
+    Done,
+    Failed,
+    Cancelled,
+}
+
+impl Phase {
+    /// The name the API uses (`rendering`, `done`, …).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Phase::Rendering => "rendering",
+            Phase::Paused => "paused",
+            Phase::Finalizing => "finalizing",
+            Phase::Done => "done",
+            Phase::Failed => "failed",
+            Phase::Cancelled => "cancelled",
+        }
+    }
+
+    /// Every phase, in the order of a job's life.
+    pub const ALL: [Phase; 6] =
+        [Phase::Rendering, Phase::Paused, Phase::Finalizing, Phase::Done, Phase::Failed, Phase::Cancelled];
+}
+
+impl std::fmt::Display for Phase {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// A worker a job stopped leasing to, and why.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct BlockedWorker {
+    pub worker: String,
+    /// Rejected uploads of this worker for this job.
+    pub failures: u32,
+    /// The last rejection's message.
+    pub reason: String,
+}
+
+/// `GET /v1/jobs/{id}` answer (also `POST /v1/jobs`, the cancel answer, and each item of `GET /v1/jobs`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct JobStatus {
+    pub id: String,
+    pub phase: Phase,
+    pub units_done: usize,
+    pub units_total: usize,
+    /// Fraction of units merged, 0..=1.
+    pub progress: f64,
+    /// Samples per pixel merged for every pixel (whole batches).
+    pub spp_done: u64,
+    pub spp_total: u64,
+    /// Seconds to go at this coordinator's merge rate so far; absent until it is known.
+    pub eta_seconds: Option<f64>,
+    pub created_unix_ms: u64,
+    pub error: Option<String>,
+    /// Why the job is paused (phase `paused`), e.g. the data disk is full.
+    pub paused_reason: Option<String>,
+    /// Workers this job no longer leases to, with the reason.
+    pub blocked_workers: Vec<BlockedWorker>,
+}
+
+/// `POST /v1/leases/{lease}/heartbeat` answer.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct HeartbeatReply {
+    /// Seconds the lease now lives without another heartbeat.
+    pub ttl_seconds: f64,
+}
+
+/// `GET /v1/jobs/{id}/outputs` answer.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct OutputList {
+    /// Paths relative to the job's output directory, `/`-separated, sorted.
+    pub files: Vec<String>,
+}

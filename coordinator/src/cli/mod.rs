@@ -1,0 +1,114 @@
+//! The `lux` command line: the subcommands and where each is handled.
+//!
+//! One file per group: [`render`] (the default), [`serve`], [`client`]
+//! (submit, status, wait, fetch, cancel, health), [`bench`]; the job flags
+//! shared by render and submit are in [`job_args`]. Every default is taken
+//! from the type it configures.
+
+pub mod bench;
+pub mod client;
+pub mod job_args;
+pub mod render;
+pub mod serve;
+
+use clap::{Parser, Subcommand};
+use lux_api::ConnectArgs;
+use lux_worker::cli::{WorkerArgs, run_worker};
+use std::path::PathBuf;
+
+#[derive(Debug, Parser)]
+#[command(name = "lux", version, about = "Lux Aurumque: a transient path tracer. With no subcommand, `lux` renders.")]
+#[command(args_conflicts_with_subcommands = true, args_override_self = true)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+    #[command(flatten)]
+    render: render::RenderArgs,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Render a job in this process (the default).
+    Render(render::RenderArgs),
+    /// Run the coordinator service.
+    Serve(serve::ServeArgs),
+    /// Submit a job to a coordinator; prints its id.
+    Submit {
+        #[command(flatten)]
+        job: job_args::JobArgs,
+        #[command(flatten)]
+        client: ConnectArgs,
+    },
+    /// Print a job's status (JSON).
+    Status {
+        job: String,
+        #[command(flatten)]
+        client: ConnectArgs,
+    },
+    /// Wait until a job is done (exit status 1 if it failed or was cancelled).
+    Wait {
+        job: String,
+        #[command(flatten)]
+        client: ConnectArgs,
+        /// Give up after this many seconds.
+        #[arg(long = "timeout-s", env = "LUX_WAIT_TIMEOUT_S")]
+        timeout_s: Option<f64>,
+    },
+    /// Download a done job's outputs.
+    Fetch {
+        job: String,
+        #[command(flatten)]
+        client: ConnectArgs,
+        /// Output directory.
+        #[arg(long, env = "LUX_OUT", default_value = "out")]
+        out: PathBuf,
+    },
+    /// Cancel a job.
+    Cancel {
+        job: String,
+        #[command(flatten)]
+        client: ConnectArgs,
+    },
+    /// Run a render worker (the same loop as `lux-worker`).
+    Worker(WorkerArgs),
+    /// Exit 0 if the coordinator answers /healthz, 1 otherwise (a container health check).
+    Health {
+        #[command(flatten)]
+        client: ConnectArgs,
+    },
+    /// Benchmarks.
+    #[command(subcommand)]
+    Bench(BenchCommand),
+}
+
+#[derive(Debug, Subcommand)]
+enum BenchCommand {
+    /// Error against a cached high-sample reference versus wall time: spp per
+    /// estimator and sampler, bin width and pulse σ at a fixed budget. Writes
+    /// OUT/accuracy.csv and OUT/accuracy.png and prints a markdown table.
+    Accuracy(bench::AccuracyArgs),
+}
+
+/// Parses the command line and runs it.
+pub fn main() -> anyhow::Result<()> {
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::try_from_env("LUX_LOG").unwrap_or_else(|_| "warn".into()))
+        .with_writer(std::io::stderr)
+        // Colour only for a person at a terminal: container logs and files get plain text.
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        .init();
+    let cli = Cli::parse();
+    match cli.command {
+        Some(Command::Render(args)) => render::render(&args),
+        None => render::render(&cli.render),
+        Some(Command::Serve(args)) => serve::serve(&args),
+        Some(Command::Submit { job, client }) => client::submit(&job, &client),
+        Some(Command::Status { job, client }) => client::status(&job, &client),
+        Some(Command::Wait { job, client, timeout_s }) => client::wait(&job, &client, timeout_s),
+        Some(Command::Fetch { job, client, out }) => client::fetch(&job, &client, &out),
+        Some(Command::Cancel { job, client }) => client::cancel(&job, &client),
+        Some(Command::Worker(args)) => run_worker(&args),
+        Some(Command::Health { client }) => client::health(&client),
+        Some(Command::Bench(BenchCommand::Accuracy(args))) => bench::accuracy(&args),
+    }
+}

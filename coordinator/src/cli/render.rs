@@ -1,0 +1,93 @@
+//! `lux render` (and `lux` with no subcommand): a job traced and finalised in this process.
+
+use super::job_args::JobArgs;
+use crate::finalize::ExrPrecision;
+use crate::local::{LocalOptions, render_local};
+use anyhow::Context;
+use clap::Args;
+use std::path::PathBuf;
+
+#[derive(Debug, Clone, Args)]
+pub struct RenderArgs {
+    #[command(flatten)]
+    pub job: JobArgs,
+    /// Worker threads (default: all cores).
+    #[arg(long, env = "LUX_THREADS")]
+    pub threads: Option<usize>,
+    /// Output directory.
+    #[arg(long, env = "LUX_OUT", default_value = "out")]
+    pub out: PathBuf,
+    /// Store directory; re-running the same job resumes from it (default: OUT/.lux-store).
+    #[arg(long, env = "LUX_DATA")]
+    pub data: Option<PathBuf>,
+    /// Write the per-bin EXR files as half floats (half the disk).
+    #[arg(long, env = "LUX_HALF")]
+    pub half: bool,
+    /// Do not encode video.mp4 even when ffmpeg is available.
+    #[arg(long = "no-video", env = "LUX_NO_VIDEO")]
+    pub no_video: bool,
+    /// No progress bar.
+    #[arg(long, short, env = "LUX_QUIET")]
+    pub quiet: bool,
+}
+
+/// Starts the global thread pool with `threads` workers, or all cores.
+pub(super) fn thread_pool(threads: Option<usize>) -> anyhow::Result<()> {
+    if let Some(n) = threads {
+        rayon::ThreadPoolBuilder::new().num_threads(n).build_global().context("starting the thread pool")?;
+    }
+    Ok(())
+}
+
+pub fn render(args: &RenderArgs) -> anyhow::Result<()> {
+    thread_pool(args.threads)?;
+    let spec = args.job.to_spec()?;
+    let options = LocalOptions {
+        out: args.out.clone(),
+        data: args.data.clone().unwrap_or_else(|| args.out.join(".lux-store")),
+        precision: if args.half { ExrPrecision::Half } else { ExrPrecision::Float },
+        video: !args.no_video,
+        progress_bar: !args.quiet && std::io::IsTerminal::is_terminal(&std::io::stderr()),
+    };
+    let s = &spec.settings;
+    eprintln!(
+        "rendering {}×{} at {} spp, {} bins of {} ps ({:?}, {:?} pulse σ = {} ps) into {}",
+        s.width,
+        s.height,
+        s.spp,
+        s.bins,
+        s.dt_ps,
+        s.estimator,
+        s.pulse,
+        s.sigma_ps,
+        options.out.display()
+    );
+    let summary = render_local(&spec, &options)?;
+    let total = summary.render_seconds + summary.finalize_seconds;
+    eprintln!(
+        "job {} done in {total:.1} s (tracing {:.1} s, finalising {:.1} s)",
+        summary.job_id, summary.render_seconds, summary.finalize_seconds
+    );
+    if summary.units_resumed > 0 {
+        eprintln!("  resumed: {} of {} units were already in the store", summary.units_resumed, summary.units_total);
+    }
+    eprintln!(
+        "  {:.2} M camera paths/s, {} contributions dropped as non-finite",
+        summary.paths_per_second / 1e6,
+        summary.report.dropped_contributions
+    );
+    if let Some(rss) = summary.peak_rss_bytes {
+        eprintln!("  peak memory {:.0} MiB", rss as f64 / (1 << 20) as f64);
+    }
+    let out = summary.out.display();
+    eprintln!(
+        "  {} frames in {out}/frames, linear EXR per bin in {out}/exr, steady image {out}/steady.exr",
+        summary.report.frames
+    );
+    match &summary.report.video {
+        Some(v) => eprintln!("  video: {}", v.display()),
+        None if args.no_video => {}
+        None => eprintln!("  no ffmpeg on PATH; to make the video run in {out}:\n    {}", summary.report.video_command),
+    }
+    Ok(())
+}

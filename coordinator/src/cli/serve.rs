@@ -1,0 +1,90 @@
+//! `lux serve`: the coordinator service on a data directory.
+
+use crate::finalize::ExrPrecision;
+use crate::service::{AppState, ServerConfig, run};
+use crate::state::Registry;
+use crate::store::{DEFAULT_SHARD_BUDGET_BYTES, Store};
+use anyhow::Context;
+use clap::Args;
+use std::path::PathBuf;
+
+fn defaults() -> ServerConfig {
+    ServerConfig::default()
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct ServeArgs {
+    /// Address to listen on.
+    #[arg(long, env = "LUX_LISTEN", default_value = "127.0.0.1:7878")]
+    pub listen: String,
+    /// Data directory (the store).
+    #[arg(long, env = "LUX_DATA", default_value = "lux-data")]
+    pub data: PathBuf,
+    /// Bearer token clients and workers must present; required unless listening on loopback.
+    #[arg(long, env = "LUX_TOKEN", hide_env_values = true, conflicts_with = "token_file")]
+    pub token: Option<String>,
+    /// Read the bearer token from this file (a Docker or Kubernetes secret).
+    #[arg(long = "token-file", env = "LUX_TOKEN_FILE")]
+    pub token_file: Option<PathBuf>,
+    /// Seconds a lease lives without a heartbeat.
+    #[arg(long = "lease-ttl-s", env = "LUX_LEASE_TTL_S", default_value_t = defaults().lease_ttl.as_secs_f64())]
+    pub lease_ttl_s: f64,
+    /// Rejected uploads (422) after which a worker gets no more units of that job.
+    #[arg(long = "max-failures", env = "LUX_MAX_FAILURES", default_value_t = defaults().max_failures)]
+    pub max_failures: u32,
+    /// Largest request body, MiB.
+    #[arg(long = "max-body-mib", env = "LUX_MAX_BODY_MIB", default_value_t = defaults().max_body_bytes >> 20)]
+    pub max_body_mib: usize,
+    /// Write the per-bin EXR outputs as half floats (half the disk).
+    #[arg(long = "exr-half", env = "LUX_EXR_HALF")]
+    pub exr_half: bool,
+    /// Memory budget of one full-frame time-bin shard, MiB (fixed per job at creation).
+    #[arg(long = "shard-mib", env = "LUX_SHARD_MIB", default_value_t = DEFAULT_SHARD_BUDGET_BYTES >> 20)]
+    pub shard_mib: u64,
+}
+
+pub fn serve(args: &ServeArgs) -> anyhow::Result<()> {
+    let addr: std::net::SocketAddr =
+        args.listen.parse().with_context(|| format!("--listen {:?} is not host:port", args.listen))?;
+    let token = lux_api::resolve_token(args.token.as_deref(), args.token_file.as_deref())?;
+    if !addr.ip().is_loopback() && token.is_none() {
+        anyhow::bail!(
+            "refusing to listen on {addr} without a token: set --token, --token-file, LUX_TOKEN or LUX_TOKEN_FILE \
+             (required off loopback)"
+        );
+    }
+    if !(args.lease_ttl_s.is_finite() && args.lease_ttl_s > 0.0) {
+        anyhow::bail!("--lease-ttl-s must be a positive number of seconds, got {}", args.lease_ttl_s);
+    }
+    let store = Store::with_shard_budget(&args.data, args.shard_mib.max(1) << 20)
+        .with_context(|| format!("opening the data directory {}", args.data.display()))?;
+    let registry = Registry::open(store).context("loading jobs from the data directory")?;
+    let config = ServerConfig {
+        token,
+        lease_ttl: std::time::Duration::from_secs_f64(args.lease_ttl_s),
+        max_body_bytes: args.max_body_mib << 20,
+        max_failures: args.max_failures.max(1),
+        exr_precision: if args.exr_half { ExrPrecision::Half } else { ExrPrecision::Float },
+        ..ServerConfig::default()
+    };
+    let state = AppState::new(registry, &config);
+    let runtime = tokio::runtime::Runtime::new().context("starting the async runtime")?;
+    runtime.block_on(async move {
+        let listener = tokio::net::TcpListener::bind(addr).await.with_context(|| format!("binding {addr}"))?;
+        tracing::info!(%addr, data = %args.data.display(), "coordinator listening");
+        eprintln!("lux coordinator listening on http://{}", listener.local_addr()?);
+        run(listener, state, config, shutdown_signal()).await.context("serving")
+    })
+}
+
+async fn shutdown_signal() {
+    use tokio::signal::unix::{SignalKind, signal};
+    let (Ok(mut term), Ok(mut int)) = (signal(SignalKind::terminate()), signal(SignalKind::interrupt())) else {
+        return std::future::pending().await;
+    };
+    tokio::select! {
+        _ = term.recv() => {},
+        _ = int.recv() => {},
+    }
+    tracing::info!("shutting down: finishing in-flight requests");
+}

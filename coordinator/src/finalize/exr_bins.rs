@@ -1,0 +1,98 @@
+//! The per-bin linear EXR files (`exr/bin_NNNN.exr`), and reading them back.
+
+use super::{FinalReport, FinalizeError, Frame, OutputWriter, Shard, output_error};
+use crate::store::replace_file;
+use exr::prelude::*;
+use rayon::prelude::*;
+use serde::Serialize;
+use std::io::Cursor;
+use std::path::{Path, PathBuf};
+use std::result::Result;
+
+/// Storage precision of the per-bin EXR files.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ExrPrecision {
+    Float,
+    /// Half floats: half the disk, 11 bits of mantissa.
+    Half,
+}
+
+/// Writes each bin of each shard as `exr/bin_NNNN.exr`, bins in parallel.
+#[derive(Debug)]
+pub struct ExrBins {
+    precision: ExrPrecision,
+}
+
+impl ExrBins {
+    pub fn new(precision: ExrPrecision) -> ExrBins {
+        ExrBins { precision }
+    }
+}
+
+/// Where bin `bin`'s EXR goes.
+pub fn bin_path(frame: &Frame, bin: u32) -> PathBuf {
+    frame.out.join("exr").join(format!("{}.exr", frame.bin_name("bin_", bin)))
+}
+
+impl OutputWriter for ExrBins {
+    fn shard(&mut self, frame: &Frame, shard: &Shard<'_>) -> Result<(), FinalizeError> {
+        shard.planes.par_chunks(frame.plane_len()).enumerate().try_for_each(|(b, plane)| {
+            write_exr(&bin_path(frame, shard.first_bin + b as u32), frame.width, frame.height, plane, self.precision)
+        })
+    }
+
+    fn finish(&mut self, _frame: &Frame, _report: &mut FinalReport) -> Result<(), FinalizeError> {
+        Ok(())
+    }
+}
+
+/// Linear RGB EXR of a row-major f64 RGB plane, written atomically.
+pub fn write_exr(path: &Path, w: usize, h: usize, plane: &[f64], precision: ExrPrecision) -> Result<(), FinalizeError> {
+    let encoding =
+        Encoding { compression: Compression::ZIP16, blocks: Blocks::ScanLines, line_order: LineOrder::Increasing };
+    let at = |x: usize, y: usize, c: usize| plane[(y * w + x) * 3 + c];
+    let mut bytes = Cursor::new(Vec::new());
+    let result = match precision {
+        ExrPrecision::Float => Image::from_encoded_channels(
+            (w, h),
+            encoding,
+            SpecificChannels::rgb(|Vec2(x, y)| (at(x, y, 0) as f32, at(x, y, 1) as f32, at(x, y, 2) as f32)),
+        )
+        .write()
+        .to_buffered(&mut bytes),
+        ExrPrecision::Half => Image::from_encoded_channels(
+            (w, h),
+            encoding,
+            SpecificChannels::rgb(|Vec2(x, y)| {
+                (f16::from_f64(at(x, y, 0)), f16::from_f64(at(x, y, 1)), f16::from_f64(at(x, y, 2)))
+            }),
+        )
+        .write()
+        .to_buffered(&mut bytes),
+    };
+    result.map_err(|e| output_error(path, e))?;
+    replace_file(path, bytes.get_ref())?;
+    Ok(())
+}
+
+/// Reads an RGB EXR back as a row-major f64 RGB plane.
+pub fn read_exr(path: &Path) -> Result<Vec<f64>, FinalizeError> {
+    let image = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .rgb_channels(
+            |size, _| (size.width(), vec![0.0f64; size.area() * 3]),
+            |(width, plane): &mut (usize, Vec<f64>), Vec2(x, y), (r, g, b): (f32, f32, f32)| {
+                let i = (y * *width + x) * 3;
+                plane[i] = r as f64;
+                plane[i + 1] = g as f64;
+                plane[i + 2] = b as f64;
+            },
+        )
+        .first_valid_layer()
+        .all_attributes()
+        .from_file(path)
+        .map_err(|e| output_error(path, e))?;
+    Ok(image.layer_data.channel_data.pixels.1)
+}

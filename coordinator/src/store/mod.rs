@@ -1,0 +1,163 @@
+//! The data directory: jobs, their time-bin-sharded accumulators, atomic writes and recovery.
+//!
+//! ```text
+//! DATA/jobs/<id>/job.json                   the job record, written once
+//! DATA/jobs/<id>/acc/s<shard>/t<tile>.acc   one accumulator per (shard, tile)
+//! DATA/jobs/<id>/cancelled                  present once cancelled
+//! ```
+//!
+//! Every file is written to a temporary name, fsynced, and renamed into
+//! place, so a crash leaves either the old or the new accumulator, never a
+//! half-merged one. Each
+//! accumulator lists the units merged into it, so a unit is merged into a
+//! shard at most once even if it is uploaded twice or the process dies
+//! between shards; on open, a job's progress is rebuilt from those lists.
+
+mod accumulator;
+mod files;
+mod job_store;
+
+pub use accumulator::{Accumulator, AccumulatorError, AccumulatorHeader};
+pub use files::{atomic_write, is_disk_full, list_regular_files, replace_file};
+pub use job_store::{Ingest, JobStore};
+
+use crate::job::{Job, JobError, JobSpec};
+use files::io;
+use lux_common::chunk::ChunkError;
+use serde::{Deserialize, Serialize};
+use std::fs;
+use std::path::PathBuf;
+
+/// Default memory budget for one full-frame shard (W × H × bins-per-shard × 3 × f64).
+pub const DEFAULT_SHARD_BUDGET_BYTES: u64 = 256 << 20;
+
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    #[error("{0}")]
+    InvalidJob(#[from] JobError),
+    #[error("job {0} not found")]
+    UnknownJob(String),
+    #[error("unit {unit} is not in job {job} (which has {units} units)")]
+    UnknownUnit { job: String, unit: u32, units: usize },
+    #[error("job {0} is cancelled")]
+    Cancelled(String),
+    #[error("chunk rejected: {0}")]
+    Chunk(#[from] ChunkError),
+    #[error("{path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("{path}: {source}")]
+    Accumulator { path: PathBuf, source: AccumulatorError },
+    #[error("{path}: does not belong to this job or tile")]
+    ForeignAccumulator { path: PathBuf },
+    #[error("{path}: job record is unreadable: {reason}")]
+    Record { path: PathBuf, reason: String },
+}
+
+impl StoreError {
+    /// Whether the data directory's file system is out of space (or quota),
+    /// which clears once space is freed: the job pauses instead of failing.
+    pub fn is_disk_full(&self) -> bool {
+        match self {
+            StoreError::Io { source, .. } => is_disk_full(source),
+            _ => false,
+        }
+    }
+
+    /// Whether the request was at fault (a 4xx), as opposed to the store.
+    pub fn is_client_error(&self) -> bool {
+        matches!(
+            self,
+            StoreError::InvalidJob(_)
+                | StoreError::UnknownJob(_)
+                | StoreError::UnknownUnit { .. }
+                | StoreError::Cancelled(_)
+                | StoreError::Chunk(_)
+        )
+    }
+}
+
+/// What is stored about a job besides its accumulators.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct JobRecord {
+    pub(crate) spec: JobSpec,
+    /// Bins per shard, fixed at creation (the accumulator files depend on it).
+    pub(crate) shard_bins: u32,
+    /// Creation time, milliseconds since the Unix epoch (orders the queue).
+    #[serde(default)]
+    pub(crate) created_unix_ms: u64,
+    /// Place in the queue among jobs created in the same millisecond (the
+    /// registry's submission order, so a restart keeps the order).
+    #[serde(default)]
+    pub(crate) queue_seq: u64,
+}
+
+/// The data directory.
+#[derive(Debug, Clone)]
+pub struct Store {
+    root: PathBuf,
+    shard_budget_bytes: u64,
+}
+
+impl Store {
+    pub fn open(root: impl Into<PathBuf>) -> Result<Store, StoreError> {
+        Store::with_shard_budget(root, DEFAULT_SHARD_BUDGET_BYTES)
+    }
+
+    pub fn with_shard_budget(root: impl Into<PathBuf>, shard_budget_bytes: u64) -> Result<Store, StoreError> {
+        let root = root.into();
+        let jobs = root.join("jobs");
+        fs::create_dir_all(&jobs).map_err(io(&jobs))?;
+        Ok(Store { root, shard_budget_bytes })
+    }
+
+    fn job_dir(&self, id: &str) -> PathBuf {
+        self.root.join("jobs").join(id)
+    }
+
+    /// Creates the job, or opens it if the same spec was submitted before.
+    pub fn create_job(&self, spec: &JobSpec) -> Result<JobStore, StoreError> {
+        self.create_job_queued(spec, 0)
+    }
+
+    /// As [`Store::create_job`], recording the job's place in the queue.
+    pub fn create_job_queued(&self, spec: &JobSpec, queue_seq: u64) -> Result<JobStore, StoreError> {
+        let job = Job::new(spec)?;
+        let dir = self.job_dir(&job.id);
+        let record_path = dir.join("job.json");
+        if !record_path.exists() {
+            let per_bin = job.settings.width() as u64 * job.settings.height() as u64 * 3 * 8;
+            let shard_bins = (self.shard_budget_bytes / per_bin).clamp(1, job.settings.bins().count() as u64) as u32;
+            let created_unix_ms =
+                std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_millis() as u64);
+            let record = JobRecord { spec: spec.clone(), shard_bins, created_unix_ms, queue_seq };
+            atomic_write(&record_path, &serde_json::to_vec_pretty(&record).expect("a record serialises"))?;
+        }
+        JobStore::open(dir)
+    }
+
+    /// Opens an existing job.
+    pub fn open_job(&self, id: &str) -> Result<JobStore, StoreError> {
+        // Ids are hex hashes; anything else cannot name a job (and cannot escape the directory).
+        if id.is_empty() || !id.bytes().all(|b| b.is_ascii_hexdigit()) {
+            return Err(StoreError::UnknownJob(id.to_string()));
+        }
+        let dir = self.job_dir(id);
+        if !dir.join("job.json").exists() {
+            return Err(StoreError::UnknownJob(id.to_string()));
+        }
+        JobStore::open(dir)
+    }
+
+    /// Every job in the directory, oldest id first.
+    pub fn job_ids(&self) -> Result<Vec<String>, StoreError> {
+        let jobs = self.root.join("jobs");
+        let mut ids: Vec<String> = fs::read_dir(&jobs)
+            .map_err(io(&jobs))?
+            .filter_map(|e| e.ok())
+            .filter(|e| e.path().join("job.json").exists())
+            .filter_map(|e| e.file_name().to_str().map(String::from))
+            .collect();
+        ids.sort();
+        Ok(ids)
+    }
+}
