@@ -11,7 +11,7 @@ use sha2::{Digest, Sha256};
 use std::path::Path;
 use std::time::Instant;
 
-/// The NEE/brute target of issue 5: at equal wall time NEE's volume RMSE is at least this many times lower.
+/// The NEE/brute target the benchmark reports against: at equal wall time NEE's volume RMSE is at least this many times lower.
 pub const TARGET_RATIO: f64 = 4.0;
 
 /// What a cached reference was made with and what it measured.

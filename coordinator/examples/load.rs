@@ -1,5 +1,5 @@
 //! Load generator: many simulated workers' lease / heartbeat / upload
-//! traffic against one `lux serve` on loopback (issue 6, "Load").
+//! traffic against one `lux serve` on loopback (RELIABILITY.md, "Load").
 //!
 //! ```text
 //! cargo build --release -p lux-coordinator --bin lux --example load

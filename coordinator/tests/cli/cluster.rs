@@ -1,4 +1,4 @@
-//! A coordinator and worker processes on loopback (issue 3, checks 1 and 2).
+//! A coordinator and worker processes on loopback (ARCHITECTURE.md, invariants 2 and 3).
 
 use crate::local_render::SMALL;
 use crate::support::*;
@@ -33,7 +33,7 @@ pub fn local_reference(dir: &std::path::Path, flags: &[&str]) -> Vec<Vec<f32>> {
     read_volume(&out)
 }
 
-/// DESIGN.md invariant 2: three worker processes render the job; the
+/// ARCHITECTURE.md invariant 2: three worker processes render the job; the
 /// fetched movie equals the one-process render.
 #[test]
 fn three_workers_equal_the_local_render() {
@@ -52,7 +52,7 @@ fn three_workers_equal_the_local_render() {
 #[rustfmt::skip]
 pub const BIGGER: &[&str] = &["--width", "64", "--height", "48", "--tile", "16", "--spp", "16", "--batch-spp", "2", "--bins", "60", "--dt-ps", "100", "--no-video", "--quiet"];
 
-/// DESIGN.md invariant 3: the coordinator is SIGKILLed mid-render and
+/// ARCHITECTURE.md invariant 3: the coordinator is SIGKILLed mid-render and
 /// restarted on the same data, and a worker is SIGKILLed mid-unit; the job
 /// still finishes and equals the uninterrupted render. Afterwards a
 /// duplicate upload of a merged unit is answered "duplicate" and changes no

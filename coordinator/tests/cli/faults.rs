@@ -1,4 +1,4 @@
-//! Faults with real processes and real signals (issue 6, "Faults"): the
+//! Faults with real processes and real signals (RELIABILITY.md, "Faults"): the
 //! coordinator SIGKILLed at seeded random points, workers killed and
 //! restarted, workers that stall or upload late, a worker that uploads
 //! garbage, and a full data disk. Each ends with the same movie as an
@@ -127,7 +127,7 @@ pub fn coordinator_kill_soak(name: &str, flags: &[&str], kills: usize, seed: u64
     SoakReport { kills, merged_at_kill, units: total }
 }
 
-/// DESIGN.md invariant 3, short version of `scripts/soak-coordinator-kills.sh`:
+/// ARCHITECTURE.md invariant 3, short version of `scripts/soak-coordinator-kills.sh`:
 /// three SIGKILLs of the coordinator at seeded random points.
 #[test]
 fn coordinator_killed_three_times_at_random_points_gives_the_same_movie() {

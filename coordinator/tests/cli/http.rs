@@ -1,4 +1,4 @@
-//! Bad input over HTTP (issue 3, check 3): each request gets a 4xx naming
+//! Bad input over HTTP (ARCHITECTURE.md, invariant 5): each request gets a 4xx naming
 //! what was wrong and leaves the store byte-for-byte unchanged. The server
 //! runs in-process (the same `run` as `lux serve`) on a loopback port.
 
@@ -330,7 +330,7 @@ fn heartbeat_keeps_the_connection_alive_for_the_next_request() {
     assert!(second.starts_with("HTTP/1.1 200"), "{second}");
 }
 
-/// Regression (issue 6, seen once in `faults::killed_stalled_and_late_workers`):
+/// Regression (seen once in `faults::killed_stalled_and_late_workers`):
 /// a worker killed while its upload is being merged drops the connection, and
 /// with it the handler waiting on the merge. The merge still completes; if it
 /// was the job's last unit, the job must still be finalised, not stay
@@ -341,7 +341,7 @@ fn heartbeat_keeps_the_connection_alive_for_the_next_request() {
 /// nothing, and one after the answer tests nothing, so the hang-up is tried
 /// at several delays until one lands mid-merge or the job is done.
 #[test]
-fn issue6_last_unit_merged_after_the_client_hung_up_still_finalises() {
+fn last_unit_merged_after_the_client_hung_up_still_finalises() {
     use std::io::Write;
     use std::time::{Duration, Instant};
     let s = TestServer::start("http-hangup", ServerConfig::default());

@@ -1,4 +1,4 @@
-//! Load (issue 6, "Load"): 100 queued jobs are leased in submission order,
+//! Load (RELIABILITY.md, "Load"): 100 queued jobs are leased in submission order,
 //! and the job API stays responsive meanwhile. The 200-worker load
 //! generator is `coordinator/examples/load.rs` (not part of the test run).
 

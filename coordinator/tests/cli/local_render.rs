@@ -68,7 +68,7 @@ fn bad_settings_are_named() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// DESIGN.md invariant 3 for the local driver: SIGKILL mid-render, run the
+/// ARCHITECTURE.md invariant 3 (resume) for the local driver: SIGKILL mid-render, run the
 /// same command again, and the movie equals an uninterrupted render's
 /// exactly (units are merged in plan order either way, so even the float
 /// summation order is the same).
@@ -106,7 +106,7 @@ fn killed_render_resumes_to_the_same_movie() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// Emitter radiance 1e30 and 1e-30 (issue 5, case 5): the movie has no
+/// Emitter radiance 1e30 and 1e-30 (the numerical extremes): the movie has no
 /// infinities, is not flushed to zero, and the tone-mapped frames and steady
 /// image are visible (the exposure follows the volume).
 #[test]
