@@ -32,6 +32,19 @@ pub struct ChunkInfo {
     pub bins: u32,
 }
 
+impl ChunkInfo {
+    /// What a chunk of `unit` of the job `job_id`, rendered with `settings`, says about itself.
+    pub fn for_unit(job_id: &str, unit: Unit, settings: &crate::settings::RenderSettings) -> ChunkInfo {
+        ChunkInfo {
+            job_id: job_id.to_string(),
+            unit,
+            frame_width: settings.width(),
+            frame_height: settings.height(),
+            bins: settings.bins().count(),
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ChunkError {
     #[error("not a readable OpenEXR file: {0}")]

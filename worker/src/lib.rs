@@ -123,13 +123,7 @@ pub fn run(config: &WorkerConfig, stop: &AtomicBool) -> anyhow::Result<WorkerSta
                 continue;
             }
         };
-        let info = ChunkInfo {
-            job_id: grant.job_id.clone(),
-            unit: grant.unit,
-            frame_width: job.settings.width(),
-            frame_height: job.settings.height(),
-            bins: job.settings.bins().count(),
-        };
+        let info = ChunkInfo::for_unit(&grant.job_id, grant.unit, &job.settings);
         match encode_chunk(&hist, &info, grant.shard_bins) {
             Ok(chunk) => upload(&client, config, &grant, &chunk, stop, &mut stats),
             // Sums past f32's range cannot travel; the unit is not uploaded

@@ -186,13 +186,7 @@ impl JobStore {
 
     /// What a chunk for `unit` must say about itself.
     pub fn chunk_info(&self, unit: &Unit) -> ChunkInfo {
-        ChunkInfo {
-            job_id: self.job.id.clone(),
-            unit: *unit,
-            frame_width: self.job.settings.width(),
-            frame_height: self.job.settings.height(),
-            bins: self.job.settings.bins().count(),
-        }
+        ChunkInfo::for_unit(&self.job.id, *unit, &self.job.settings)
     }
 
     /// Validates a chunk for unit `unit_index` and merges it into every

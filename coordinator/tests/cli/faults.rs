@@ -38,13 +38,7 @@ fn trace(c: &Client, grant: &LeaseGrant) -> Vec<u8> {
         serde_json::from_slice(&c.get(&format!("/v1/jobs/{}/spec", grant.job_id)).expect("spec").body).expect("json");
     let valid = spec.validate().expect("valid");
     let hist = render_unit(&valid.scene, &valid.settings, &grant.unit).expect("render");
-    let info = ChunkInfo {
-        job_id: grant.job_id.clone(),
-        unit: grant.unit,
-        frame_width: valid.settings.width(),
-        frame_height: valid.settings.height(),
-        bins: valid.settings.bins().count(),
-    };
+    let info = ChunkInfo::for_unit(&grant.job_id, grant.unit, &valid.settings);
     encode_chunk(&hist, &info, grant.shard_bins).expect("encode")
 }
 
