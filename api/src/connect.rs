@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, Clone, clap::Args)]
 pub struct ConnectArgs {
     /// Coordinator base URL.
-    #[arg(long, env = "LUX_COORDINATOR", default_value = DEFAULT_COORDINATOR)]
+    #[arg(long, env = "LUX_COORDINATOR", default_value_t = default_coordinator())]
     pub coordinator: String,
     /// Bearer token (required by coordinators not on loopback).
     #[arg(long, env = "LUX_TOKEN", hide_env_values = true, conflicts_with = "token_file")]
@@ -17,8 +17,13 @@ pub struct ConnectArgs {
     pub token_file: Option<PathBuf>,
 }
 
+/// The port `lux serve` listens on by default (on loopback).
+pub const DEFAULT_PORT: u16 = 7878;
+
 /// Where `lux serve` listens by default, as a client names it.
-pub const DEFAULT_COORDINATOR: &str = "http://127.0.0.1:7878";
+pub fn default_coordinator() -> String {
+    format!("http://127.0.0.1:{DEFAULT_PORT}")
+}
 
 impl ConnectArgs {
     /// The token these flags name.

@@ -8,6 +8,6 @@ pub mod connect;
 pub mod wire;
 
 pub use client::{Answer, Client, ClientError, error_text};
-pub use connect::{ConnectArgs, TokenError, resolve_token};
+pub use connect::{ConnectArgs, DEFAULT_PORT, TokenError, default_coordinator, resolve_token};
 /// The error of a request that got no HTTP answer (connection refused, reset, timed out).
 pub use ureq::Error as TransportError;

@@ -19,7 +19,7 @@ pub struct WorkerArgs {
     #[arg(long, env = "LUX_WORKER_NAME")]
     pub name: Option<String>,
     /// Longest pause between polls, seconds.
-    #[arg(long = "max-backoff-s", env = "LUX_MAX_BACKOFF_S", default_value_t = 2.0)]
+    #[arg(long = "max-backoff-s", env = "LUX_MAX_BACKOFF_S", default_value_t = crate::DEFAULT_MAX_BACKOFF.as_secs_f64())]
     pub max_backoff_s: f64,
 }
 

@@ -30,6 +30,9 @@ pub struct WorkerConfig {
     pub max_backoff: Duration,
 }
 
+/// The longest pause between polls when there is no work, by default.
+pub const DEFAULT_MAX_BACKOFF: Duration = Duration::from_secs(2);
+
 /// What a worker did before it stopped.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct WorkerStats {

@@ -16,6 +16,9 @@ use lux_api::ConnectArgs;
 use lux_worker::cli::{WorkerArgs, run_worker};
 use std::path::PathBuf;
 
+/// Where outputs go when `--out` is not given (`lux render`, `lux fetch`).
+pub const DEFAULT_OUT: &str = "out";
+
 #[derive(Debug, Parser)]
 #[command(name = "lux", version, about = "Lux Aurumque: a transient path tracer. With no subcommand, `lux` renders.")]
 #[command(args_conflicts_with_subcommands = true, args_override_self = true)]
@@ -60,7 +63,7 @@ enum Command {
         #[command(flatten)]
         client: ConnectArgs,
         /// Output directory.
-        #[arg(long, env = "LUX_OUT", default_value = "out")]
+        #[arg(long, env = "LUX_OUT", default_value = DEFAULT_OUT)]
         out: PathBuf,
     },
     /// Cancel a job.

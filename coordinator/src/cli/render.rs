@@ -15,7 +15,7 @@ pub struct RenderArgs {
     #[arg(long, env = "LUX_THREADS")]
     pub threads: Option<usize>,
     /// Output directory.
-    #[arg(long, env = "LUX_OUT", default_value = "out")]
+    #[arg(long, env = "LUX_OUT", default_value = super::DEFAULT_OUT)]
     pub out: PathBuf,
     /// Store directory; re-running the same job resumes from it (default: OUT/.lux-store).
     #[arg(long, env = "LUX_DATA")]

@@ -15,7 +15,7 @@ fn defaults() -> ServerConfig {
 #[derive(Debug, Clone, Args)]
 pub struct ServeArgs {
     /// Address to listen on.
-    #[arg(long, env = "LUX_LISTEN", default_value = "127.0.0.1:7878")]
+    #[arg(long, env = "LUX_LISTEN", default_value_t = format!("127.0.0.1:{}", lux_api::DEFAULT_PORT))]
     pub listen: String,
     /// Data directory (the store).
     #[arg(long, env = "LUX_DATA", default_value = "lux-data")]
