@@ -43,7 +43,7 @@ pub enum JobError {
     Scene(#[from] SceneError),
     #[error("settings.{0}")]
     Settings(#[from] SettingsError),
-    #[error("tile: must be in 1..=4096 pixels, got {0}")]
+    #[error("tile: must be in 1..={MAX_TILE} pixels, got {0}")]
     Tile(u32),
     #[error("batch_spp: must be in 1..=spp ({spp}), got {got}")]
     Batch { got: u64, spp: u64 },
@@ -55,6 +55,8 @@ pub enum JobError {
 
 /// Most units one job may have (the plan is held in memory).
 pub const MAX_UNITS: u64 = 4_000_000;
+/// Largest accepted tile edge, pixels.
+pub const MAX_TILE: u32 = 4096;
 
 /// A job spec validated into the types the renderer uses.
 #[derive(Debug, Clone)]
@@ -75,7 +77,7 @@ impl JobSpec {
             }
             settings = settings.without_leading_bins(skip);
         }
-        if self.tile == 0 || self.tile > 4096 {
+        if self.tile == 0 || self.tile > MAX_TILE {
             return Err(JobError::Tile(self.tile));
         }
         let spp = settings.spp();

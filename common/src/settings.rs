@@ -86,6 +86,12 @@ pub const MAX_BINS: u32 = 1_000_000;
 pub const MAX_SPP: u64 = 1 << 40;
 /// Largest accepted path depth.
 pub const MAX_DEPTH: u32 = 1024;
+/// Widest accepted bin, picoseconds (bins must also be wider than 0).
+pub const MAX_DT_PS: f64 = 1e12;
+/// Largest accepted |t0|, picoseconds.
+pub const MAX_ABS_T0_PS: f64 = 1e15;
+/// Largest accepted pulse σ, picoseconds.
+pub const MAX_SIGMA_PS: f64 = 1e12;
 
 /// Validated render settings. Fields can only be read.
 #[derive(Debug, Clone, PartialEq)]
@@ -113,16 +119,22 @@ impl RenderSettingsSpec {
         if self.bins == 0 || self.bins > MAX_BINS {
             return err("bins", format!("must be in 1..={MAX_BINS}, got {}", self.bins));
         }
-        if !(self.dt_ps.is_finite() && self.dt_ps > 0.0 && self.dt_ps <= 1e12) {
-            return err("dt_ps", format!("must be a finite number of picoseconds in (0, 1e12], got {}", self.dt_ps));
+        if !(self.dt_ps.is_finite() && self.dt_ps > 0.0 && self.dt_ps <= MAX_DT_PS) {
+            return err(
+                "dt_ps",
+                format!("must be a finite number of picoseconds in (0, {MAX_DT_PS:e}], got {}", self.dt_ps),
+            );
         }
-        if !(self.t0_ps.is_finite() && self.t0_ps.abs() <= 1e15) {
-            return err("t0_ps", format!("must be a finite number of picoseconds within ±1e15, got {}", self.t0_ps));
+        if !(self.t0_ps.is_finite() && self.t0_ps.abs() <= MAX_ABS_T0_PS) {
+            return err(
+                "t0_ps",
+                format!("must be a finite number of picoseconds within ±{MAX_ABS_T0_PS:e}, got {}", self.t0_ps),
+            );
         }
-        if !(self.sigma_ps.is_finite() && self.sigma_ps >= 0.0 && self.sigma_ps <= 1e12) {
+        if !(self.sigma_ps.is_finite() && self.sigma_ps >= 0.0 && self.sigma_ps <= MAX_SIGMA_PS) {
             return err(
                 "sigma_ps",
-                format!("must be a finite number of picoseconds in [0, 1e12], got {}", self.sigma_ps),
+                format!("must be a finite number of picoseconds in [0, {MAX_SIGMA_PS:e}], got {}", self.sigma_ps),
             );
         }
         if self.max_depth == 0 || self.max_depth > MAX_DEPTH {
