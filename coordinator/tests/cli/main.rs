@@ -7,4 +7,5 @@ mod hostile;
 mod http;
 mod load;
 mod local_render;
+mod openapi_schema;
 mod support;
