@@ -10,9 +10,10 @@
 # LUX_OPENAPI=coordinator/openapi.json to test the repository's file against
 # a binary built from other sources with the same API (the script says so).
 # The budget is fixed (seed, examples per operation) so a run is repeatable
-# and takes about two minutes on two busy cores; LUX_CONFORMANCE_EXAMPLES
-# and LUX_CONFORMANCE_SEED change it. Generated jobs are never rendered (no
-# worker runs), so the data directory holds only their small job records.
+# and takes about two minutes on two busy cores (more when they are
+# busier); LUX_CONFORMANCE_EXAMPLES and LUX_CONFORMANCE_SEED change it.
+# Generated jobs are never rendered (no worker runs), so the data directory
+# holds only their small job records (under 10 MB).
 #
 # Known failures, which need a change in the server rather than the schema
 # (the summary marks them; they still fail the run):
@@ -63,15 +64,29 @@ reports=target/api-conformance
 mkdir -p "$reports"
 rm -f "$reports/report.json" "$reports/serve.log"
 server=
+tester=
 cleanup() {
+  if [ -n "$tester" ]; then
+    kill "$tester" 2> /dev/null || true
+    wait "$tester" 2> /dev/null || true
+  fi
   if [ -n "$server" ]; then
+    # SIGTERM lets it finish requests in flight; a job creation can take
+    # long, so it gets 5 s before SIGKILL.
     kill "$server" 2> /dev/null || true
+    for _ in $(seq 50); do
+      kill -0 "$server" 2> /dev/null || break
+      sleep 0.1
+    done
+    kill -KILL "$server" 2> /dev/null || true
     wait "$server" 2> /dev/null || true
   fi
   cp "$work/serve.log" "$reports/serve.log" 2> /dev/null || true
   rm -rf "$work"
 }
 trap cleanup EXIT
+# A signal ends the script through exit, so the EXIT trap runs.
+trap 'exit 130' INT TERM
 
 port=$("$py" -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
 token=$("$py" -c 'import secrets; print(secrets.token_hex(16))')
@@ -106,11 +121,16 @@ status=0
 # The configuration file holds what the schema cannot say (see its comments).
 # It runs in the temporary directory, where it leaves its .schemathesis cache.
 root=$PWD
-(cd "$work" && "$root/$venv/bin/schemathesis" --config-file "$root/scripts/schemathesis.toml" run "$schema" \
+# In the background, so a signal reaches the traps at once (bash runs them
+# only after a foreground command ends); cleanup stops it.
+(cd "$work" && exec "$root/$venv/bin/schemathesis" --config-file "$root/scripts/schemathesis.toml" run "$schema" \
   --url "$base" --checks all -H "Authorization: Bearer $token" \
   --seed "$seed" --max-examples "$examples" --workers 1 \
   --generation-database none --request-timeout 30 --no-color \
-  --report json --report-json-path "$root/$reports/report.json") || status=$?
+  --report json --report-json-path "$root/$reports/report.json") &
+tester=$!
+wait "$tester" || status=$?
+tester=
 
 if ! kill -0 "$server" 2> /dev/null; then
   echo "lux serve exited during the run; its log:" >&2
