@@ -15,17 +15,11 @@
 # Generated jobs are never rendered (no worker runs), so the data directory
 # holds only their small job records (under 10 MB).
 #
-# Known failures, which need a change in the server rather than the schema
-# (the summary marks them; they still fail the run):
-# - ST202 on POST /v1/leases: a worker name of at most 256 characters but
-#   more than 256 bytes is refused; the handler counts bytes.
-# - ST112 (response time over 10 s, from --checks all): creating a job with
-#   many shards × tiles probes every accumulator path while holding the
-#   registry's write lock, so that request and those behind it wait.
-# - ST201 on POST /v1/jobs (found by the stateful phase): a JSON array is
-#   accepted where the schema says object (`[]` is the default job; the
-#   same holds for settings, scene and the lease request), because serde's
-#   derive also reads a struct from an array of its fields.
+# Failures it found and the server now avoids (each has a regression test):
+# a worker name counted in bytes rather than characters; job creation
+# probing every accumulator path under the registry's write lock (slow
+# enough to trip the 10 s response-time check); JSON arrays read as
+# objects (serde's derive reads a struct from an array of its fields).
 set -euo pipefail
 
 # Paths given by the caller are theirs, relative to where they ran this.
@@ -143,15 +137,6 @@ echo "== summary"
 "$py" - "$reports/report.json" "$status" << 'EOF' || true
 import json, sys
 path, status = sys.argv[1], int(sys.argv[2])
-# Failures that need a change in the server (coordinator/src), not in the
-# schema; they keep the run red until that change lands.
-known = {
-    ("ST202", "POST /v1/leases"): "the handler counts the worker name in bytes, the schema (and its message) in characters",
-    # Any operation: a request waits behind the job creation that holds the lock.
-    ("ST112", None): "creating a job probes every shard x tile accumulator path under the registry's write lock",
-    # Reported under "Stateful tests": the request is POST /v1/jobs with an array body.
-    ("ST201", None): "serde's derive reads a struct from a JSON array too; the schema says object",
-}
 try:
     with open(path) as f:
         report = json.load(f)
@@ -166,9 +151,7 @@ cases = report["test_cases"]
 print(f"test cases: {cases['generated']} generated, {cases['unique_failures']} unique failures, {len(report['errors'])} errors")
 for f in report["failures"]:
     for op in f["operations"]:
-        note = known.get((f["code"], op)) or known.get((f["code"], None))
-        suffix = f"  [known: {note}]" if note else ""
-        print(f"  FAIL {f['code']} {f['title']} ({f['count']}): {op}{suffix}")
+        print(f"  FAIL {f['code']} {f['title']} ({f['count']}): {op}")
 for e in report["errors"]:
     print(f"  ERROR {json.dumps(e)[:300]}")
 print(f"schemathesis exit status: {status}")

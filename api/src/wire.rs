@@ -3,6 +3,9 @@
 use lux_common::job::Unit;
 use serde::{Deserialize, Serialize};
 
+/// Longest worker name, in characters (as the OpenAPI document's `maxLength` counts).
+pub const MAX_WORKER_NAME_CHARS: usize = 256;
+
 /// `POST /v1/leases` body.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -1,6 +1,7 @@
 //! `/v1/jobs`: submit, list, status, spec, cancel and the early preview.
 
-use super::error::{ApiError, json_body};
+use super::body::typed_body;
+use super::error::ApiError;
 use super::{AppState, blocking};
 use crate::job::JobSpec;
 use axum::Json;
@@ -12,9 +13,9 @@ use lux_api::wire::JobStatus;
 
 pub(super) async fn create(
     State(state): State<AppState>,
-    body: Result<Json<JobSpec>, JsonRejection>,
+    body: Result<Json<serde_json::Value>, JsonRejection>,
 ) -> Result<Response, ApiError> {
-    let spec = json_body(body)?;
+    let spec: JobSpec = typed_body(body, "JobSpec", "job")?;
     let coordinator = state.coordinator.clone();
     let (entry, created) = blocking(move || Ok(coordinator.submit(&spec)?)).await?;
     let status = if created { StatusCode::CREATED } else { StatusCode::OK };

@@ -1,7 +1,8 @@
 //! `/v1/leases`: workers take units and keep them alive.
 
 use super::AppState;
-use super::error::{ApiError, json_body};
+use super::body::typed_body;
+use super::error::ApiError;
 use axum::Json;
 use axum::body::Bytes;
 use axum::extract::rejection::JsonRejection;
@@ -13,9 +14,9 @@ use std::time::Instant;
 
 pub(super) async fn acquire(
     State(state): State<AppState>,
-    body: Result<Json<LeaseRequest>, JsonRejection>,
+    body: Result<Json<serde_json::Value>, JsonRejection>,
 ) -> Result<Response, ApiError> {
-    let request = json_body(body)?;
+    let request: LeaseRequest = typed_body(body, "LeaseRequest", "lease request")?;
     Ok(match state.coordinator.lease(&request.worker, Instant::now())? {
         Some(grant) => Json(grant).into_response(),
         None => StatusCode::NO_CONTENT.into_response(),

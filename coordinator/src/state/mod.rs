@@ -18,7 +18,7 @@ use crate::finalize::{ExrPrecision, preview_png};
 use crate::job::JobSpec;
 use crate::store::{Ingest, StoreError};
 use leases::LeaseTable;
-use lux_api::wire::{HeartbeatReply, JobStatus, LeaseGrant, OutputList, Phase, UploadStatus};
+use lux_api::wire::{HeartbeatReply, JobStatus, LeaseGrant, MAX_WORKER_NAME_CHARS, OutputList, Phase, UploadStatus};
 use std::path::PathBuf;
 use std::sync::atomic::Ordering;
 use std::sync::{Arc, Mutex};
@@ -160,8 +160,11 @@ impl Coordinator {
     /// The next unit for `worker`: the oldest job first, skipping jobs that
     /// blocked it and units already leased.
     pub fn lease(&self, worker: &str, now: Instant) -> Result<Option<LeaseGrant>, OpError> {
-        if worker.is_empty() || worker.len() > 256 {
-            return Err(OpError::Unprocessable("worker: must be 1 to 256 characters".into()));
+        let chars = worker.chars().count();
+        if chars == 0 || chars > MAX_WORKER_NAME_CHARS {
+            return Err(OpError::Unprocessable(format!(
+                "worker: must be 1 to {MAX_WORKER_NAME_CHARS} characters, got {chars}"
+            )));
         }
         let mut leases = self.leases.lock().expect("lock");
         leases.expire(now);
@@ -238,7 +241,9 @@ impl Coordinator {
         if e.is_client_error() {
             self.counters.chunks_rejected.fetch_add(1, Ordering::Relaxed);
             tracing::warn!(job = %id, unit, error = %e, "chunk rejected");
-            if let (StoreError::Chunk(_), Some(worker)) = (&e, worker.filter(|w| !w.is_empty() && w.len() <= 256)) {
+            if let (StoreError::Chunk(_), Some(worker)) =
+                (&e, worker.filter(|w| !w.is_empty() && w.chars().count() <= MAX_WORKER_NAME_CHARS))
+            {
                 if self.leases.lock().expect("lock").record_failure(id, unit, worker, &e.to_string()) {
                     tracing::warn!(job = %id, worker = %worker, "worker blocked for this job after repeated rejected uploads");
                 }

@@ -3,13 +3,17 @@
 use super::entry::JobEntry;
 use crate::job::JobSpec;
 use crate::store::{Store, StoreError};
-use std::sync::{Arc, RwLock};
+use std::sync::{Arc, Mutex, RwLock};
 
 /// All jobs, oldest first (the lease queue order).
 #[derive(Debug)]
 pub struct Registry {
     store: Store,
     jobs: RwLock<Vec<Arc<JobEntry>>>,
+    /// Serialises job creation (so queue positions are handed out in order)
+    /// without holding `jobs` while a store is written: readers and leases
+    /// go on meanwhile.
+    creating: Mutex<()>,
 }
 
 impl Registry {
@@ -20,7 +24,7 @@ impl Registry {
             jobs.push(Arc::new(JobEntry::new(store.open_job(&id)?)));
         }
         jobs.sort_by_key(|j| (j.store.created_unix_ms, j.store.queue_seq, j.store.job.id.clone()));
-        Ok(Registry { store, jobs: RwLock::new(jobs) })
+        Ok(Registry { store, jobs: RwLock::new(jobs), creating: Mutex::new(()) })
     }
 
     /// Creates a job, or returns the existing one with the same spec (`false`).
@@ -29,13 +33,13 @@ impl Registry {
         if let Some(existing) = self.get(&id) {
             return Ok((existing, false));
         }
-        let mut jobs = self.jobs.write().expect("lock");
-        if let Some(existing) = jobs.iter().find(|j| j.store.job.id == id) {
-            return Ok((existing.clone(), false));
+        let _creating = self.creating.lock().expect("lock");
+        if let Some(existing) = self.get(&id) {
+            return Ok((existing, false));
         }
-        let seq = jobs.iter().map(|j| j.store.queue_seq).max().map_or(1, |s| s + 1);
+        let seq = self.jobs.read().expect("lock").iter().map(|j| j.store.queue_seq).max().map_or(1, |s| s + 1);
         let entry = Arc::new(JobEntry::new(self.store.create_job_queued(spec, seq)?));
-        jobs.push(entry.clone());
+        self.jobs.write().expect("lock").push(entry.clone());
         Ok((entry, true))
     }
 

@@ -86,12 +86,26 @@ impl JobStore {
     }
 
     /// Marks done every unit present in all shards of its tile.
+    /// Lists each shard's directory rather than probing every (shard, tile)
+    /// path: a new job with a million bins has no file to find, and a
+    /// probe per path made creating it take seconds.
     fn rebuild_progress(&self) -> Result<(), StoreError> {
         let tiles = self.job.tile_count() as usize;
         let shards = self.shard_count();
         let mut count = vec![0u32; self.units.len()];
         for shard in 0..shards {
-            for tile in 0..tiles {
+            let dir = self.shard_dir(shard);
+            let entries = match fs::read_dir(&dir) {
+                Ok(entries) => entries,
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => continue,
+                Err(source) => return Err(StoreError::Io { path: dir, source }),
+            };
+            for entry in entries {
+                let entry = entry.map_err(io(&dir))?;
+                let name = entry.file_name();
+                // Only this job's accumulator names count (temporary files start with a dot).
+                let tile = name.to_str().and_then(|n| n.strip_prefix('t')?.strip_suffix(".acc")?.parse::<usize>().ok());
+                let Some(tile) = tile.filter(|&t| t < tiles) else { continue };
                 let path = self.accumulator_path(shard, tile);
                 let Ok(file) = fs::File::open(&path) else { continue };
                 let header = Accumulator::read_header(std::io::BufReader::new(file))
@@ -143,8 +157,12 @@ impl JobStore {
         (first, self.shard_bins.min(self.job.settings.bins().count() - first))
     }
 
+    fn shard_dir(&self, shard: usize) -> PathBuf {
+        self.dir.join("acc").join(format!("s{shard:05}"))
+    }
+
     fn accumulator_path(&self, shard: usize, tile: usize) -> PathBuf {
-        self.dir.join("acc").join(format!("s{shard:05}")).join(format!("t{tile:06}.acc"))
+        self.shard_dir(shard).join(format!("t{tile:06}.acc"))
     }
 
     /// (units done, units in the plan).

@@ -342,11 +342,16 @@ fn served_document_is_the_file_and_worker_name_bounds_hold() {
     let worker = property(schema(&doc, "LeaseRequest"), "worker");
     let (min, max) = (worker["minLength"].as_u64().expect("minLength"), worker["maxLength"].as_u64().expect("max"));
     assert_eq!(min, 1);
-    for (len, ok) in [(min - 1, false), (min, true), (max, true), (max + 1, false)] {
-        let name = "w".repeat(len as usize);
-        let answer = c.post_json("/v1/leases", &json!({ "worker": name })).expect("lease request");
-        let expected = if ok { 204 } else { 422 };
-        assert_eq!(answer.status, expected, "a worker name of {len} characters");
+    assert_eq!(max as usize, lux_api::wire::MAX_WORKER_NAME_CHARS);
+    // Characters, not bytes: a name of `max` two-byte characters is allowed
+    // (schemathesis found the server counting bytes).
+    for letter in ["w", "é"] {
+        for (len, ok) in [(min - 1, false), (min, true), (max, true), (max + 1, false)] {
+            let name = letter.repeat(len as usize);
+            let answer = c.post_json("/v1/leases", &json!({ "worker": name })).expect("lease request");
+            let expected = if ok { 204 } else { 422 };
+            assert_eq!(answer.status, expected, "a worker name of {len} {letter:?} characters");
+        }
     }
     let _ = std::fs::remove_dir_all(&data);
 }
