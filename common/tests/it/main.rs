@@ -5,6 +5,7 @@ mod chunk;
 mod determinism;
 mod estimators;
 mod extremes;
+mod gilded_digest;
 mod physics;
 mod samplers;
 mod support;

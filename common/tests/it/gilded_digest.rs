@@ -1,0 +1,28 @@
+//! The gilded room's histogram, bit for bit, as the linear-scan aggregate rendered it.
+//!
+//! The acceleration structure must change no path: the closest hit is the
+//! closest hit and the shadow test the shadow test. A digest of every f64 of
+//! a small render (both estimators, Sobol) pins the output to the bits the
+//! linear scan produced before the BVH replaced it.
+
+use crate::support::{full_frame, settings};
+use lux_common::estimator::Estimator;
+use lux_common::render::render_unit;
+use lux_common::scene::Scene;
+use lux_common::settings::RenderSettingsSpec;
+
+fn digest(estimator: Estimator) -> u64 {
+    let s = settings(RenderSettingsSpec { width: 32, height: 24, spp: 4, estimator, ..Default::default() });
+    let hist = render_unit(&Scene::gilded_room(), &s, &full_frame(&s, 0, 4)).expect("render");
+    // FNV-1a over the bit patterns.
+    hist.data().iter().fold(0xcbf2_9ce4_8422_2325u64, |h, v| (h ^ v.to_bits()).wrapping_mul(0x0000_0100_0000_01b3))
+}
+
+#[test]
+fn gilded_room_histogram_is_unchanged() {
+    assert_eq!(
+        [digest(Estimator::Nee), digest(Estimator::Brute)],
+        [8_754_987_121_097_683_408, 3_125_457_747_943_237_859],
+        "the gilded room's render changed"
+    );
+}
