@@ -1,66 +1,104 @@
 //! The aggregate between a scene and its primitives: closest hit and any hit over every shape.
 //!
-//! Today a linear scan over the shapes packed by kind; an acceleration
-//! structure replaces the body of these two methods without the scene or
-//! the integrator noticing.
+//! A BVH over every primitive (spheres, quads, disks and each mesh
+//! triangle) answers both queries; the linear scan it replaced is kept as
+//! the test oracle ([`Aggregate::closest_hit_linear`], [`Aggregate::any_hit_linear`]).
 
+use crate::bvh::{Bvh, PrimitiveRef};
+use crate::mesh::TriangleRay;
 use crate::ray::Ray;
-use crate::shape::{Quad, Shape, Sphere};
+use crate::shape::Shape;
+use rayon::prelude::*;
 
-/// The nearest primitive along a ray: which object, and how far.
+/// The nearest primitive along a ray: which object, which of its
+/// primitives (a mesh's triangle; 0 otherwise), and how far.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PrimitiveHit {
     /// Index of the object in the scene.
     pub object: u32,
+    pub primitive: u32,
     /// Distance along the (unit) ray direction, metres.
     pub t_m: f64,
 }
 
-/// Every primitive of a scene, in the layout the hit loops want.
+/// Every primitive of a scene, and the hierarchy over them.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Aggregate {
-    spheres: Vec<(Sphere, u32)>,
-    quads: Vec<(Quad, u32)>,
+    shapes: Vec<Shape>,
+    bvh: Bvh,
 }
 
 impl Aggregate {
-    /// Packs the shapes, each tagged with its object index.
+    /// Builds the hierarchy over the shapes, each tagged with its object index.
     pub fn new<'a>(shapes: impl IntoIterator<Item = &'a Shape>) -> Aggregate {
-        let mut aggregate = Aggregate::default();
-        for (i, shape) in shapes.into_iter().enumerate() {
-            match shape {
-                Shape::Sphere(s) => aggregate.spheres.push((s.clone(), i as u32)),
-                Shape::Quad(q) => aggregate.quads.push((q.clone(), i as u32)),
-            }
+        let shapes: Vec<Shape> = shapes.into_iter().cloned().collect();
+        let mut primitives = Vec::with_capacity(shapes.iter().map(Shape::primitive_count).sum());
+        for (object, shape) in shapes.iter().enumerate() {
+            let count = shape.primitive_count() as u32;
+            primitives.par_extend(
+                (0..count)
+                    .into_par_iter()
+                    .map(|index| (PrimitiveRef { object: object as u32, index }, shape.primitive_bounds(index))),
+            );
         }
-        aggregate
+        Aggregate { bvh: Bvh::build(primitives), shapes }
     }
 
-    /// Nearest hit with distance in (0, t_max_m).
+    /// The hierarchy (node count and memory, for the benchmark).
+    pub fn bvh(&self) -> &Bvh {
+        &self.bvh
+    }
+
+    /// Nearest hit with distance in (0, t_max_m). Ties go to the primitive
+    /// tested first; only a strictly nearer one replaces it.
     #[inline]
     pub fn closest_hit(&self, ray: &Ray, t_max_m: f64) -> Option<PrimitiveHit> {
-        let mut best: Option<u32> = None;
-        let mut t_max = t_max_m;
-        for (sphere, i) in &self.spheres {
-            if let Some(t) = sphere.hit_distance(ray, 0.0, t_max) {
-                t_max = t;
-                best = Some(*i);
-            }
-        }
-        for (quad, i) in &self.quads {
-            if let Some(t) = quad.hit_distance(ray, 0.0, t_max) {
-                t_max = t;
-                best = Some(*i);
-            }
-        }
-        best.map(|object| PrimitiveHit { object, t_m: t_max })
+        let tri = TriangleRay::new(ray);
+        self.bvh
+            .traverse(ray, t_max_m, false, |p, t_max| {
+                self.shapes[p.object as usize].hit_primitive(p.index, ray, &tri, 0.0, t_max)
+            })
+            .map(|(p, t_m)| PrimitiveHit { object: p.object, primitive: p.index, t_m })
     }
 
     /// Whether any primitive but those of object `skip` lies along the ray
     /// within (0, t_max_m); stops at the first one found.
     #[inline]
     pub fn any_hit(&self, ray: &Ray, t_max_m: f64, skip: u32) -> bool {
-        self.spheres.iter().any(|(s, i)| *i != skip && s.hit_distance(ray, 0.0, t_max_m).is_some())
-            || self.quads.iter().any(|(q, i)| *i != skip && q.hit_distance(ray, 0.0, t_max_m).is_some())
+        let tri = TriangleRay::new(ray);
+        self.bvh
+            .traverse(ray, t_max_m, true, |p, t_max| {
+                if p.object == skip {
+                    return None;
+                }
+                self.shapes[p.object as usize].hit_primitive(p.index, ray, &tri, 0.0, t_max)
+            })
+            .is_some()
+    }
+
+    /// [`Aggregate::closest_hit`] by a scan over every primitive: the oracle.
+    pub fn closest_hit_linear(&self, ray: &Ray, t_max_m: f64) -> Option<PrimitiveHit> {
+        let tri = TriangleRay::new(ray);
+        let mut best = None;
+        let mut t_max = t_max_m;
+        for (object, shape) in self.shapes.iter().enumerate() {
+            for primitive in 0..shape.primitive_count() as u32 {
+                if let Some(t) = shape.hit_primitive(primitive, ray, &tri, 0.0, t_max) {
+                    t_max = t;
+                    best = Some(PrimitiveHit { object: object as u32, primitive, t_m: t });
+                }
+            }
+        }
+        best
+    }
+
+    /// [`Aggregate::any_hit`] by a scan over every primitive: the oracle.
+    pub fn any_hit_linear(&self, ray: &Ray, t_max_m: f64, skip: u32) -> bool {
+        let tri = TriangleRay::new(ray);
+        self.shapes.iter().enumerate().any(|(object, shape)| {
+            object as u32 != skip
+                && (0..shape.primitive_count() as u32)
+                    .any(|i| shape.hit_primitive(i, ray, &tri, 0.0, t_max_m).is_some())
+        })
     }
 }

@@ -10,6 +10,7 @@
 //! [`render::render_unit`] ties them together for one [`job::Unit`].
 
 pub mod aggregate;
+pub mod bvh;
 pub mod camera;
 pub mod chunk;
 pub mod estimator;
@@ -17,6 +18,7 @@ pub mod histogram;
 pub mod integrator;
 pub mod job;
 pub mod material;
+pub mod mesh;
 pub mod pulse;
 pub mod ray;
 pub mod render;
@@ -25,6 +27,7 @@ pub mod sampling;
 pub mod scene;
 pub mod settings;
 pub mod shape;
+pub mod transform;
 pub mod wire;
 
 /// Speed of light in vacuum, metres per second (exact, by definition of the metre).

@@ -246,7 +246,8 @@ impl Scene {
     #[inline]
     pub fn intersect(&self, ray: &Ray, t_max_m: f64) -> Option<SceneHit> {
         let hit = self.aggregate.closest_hit(ray, t_max_m)?;
-        Some(SceneHit { object: hit.object, hit: self.objects[hit.object as usize].shape.surface_at(ray, hit.t_m) })
+        let shape = &self.objects[hit.object as usize].shape;
+        Some(SceneHit { object: hit.object, hit: shape.surface_at(ray, hit.t_m, hit.primitive) })
     }
 
     /// Whether anything other than object `target` lies along the ray within
@@ -261,17 +262,15 @@ impl Scene {
 
     /// A lower bound on any path's arrival time: the straight distance from
     /// the pinhole to the nearest emitter surface, over c (a path is never
-    /// shorter than that, and glass only lengthens it). Quads use the
-    /// distance to their plane, which is no larger than to the quad.
+    /// shorter than that, and glass only lengthens it). Quads and disks use
+    /// the distance to their plane, meshes to their bounding box: neither is
+    /// larger than to the shape.
     pub fn earliest_arrival_s(&self) -> f64 {
         let eye = DVec3::from_array(self.spec.camera.look_from);
         let nearest = self
             .lights
             .iter()
-            .map(|&i| match &self.objects[i as usize].shape {
-                Shape::Sphere(s) => ((eye - s.center).length() - s.radius).max(0.0),
-                Shape::Quad(q) => (eye - q.corner()).dot(q.normal()).abs(),
-            })
+            .map(|&i| self.objects[i as usize].shape.distance_lower_bound_m(eye))
             .fold(f64::INFINITY, f64::min);
         nearest / crate::SPEED_OF_LIGHT_M_PER_S
     }

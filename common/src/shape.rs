@@ -1,14 +1,108 @@
 //! Shapes: ray intersection, and sampling a shape as seen from a point (for lights).
 
+use crate::mesh::{Mesh, TriangleRay};
 use crate::ray::Ray;
 use crate::sampling::{Frame, square_to_uniform_cone, uniform_cone_pdf};
+use crate::transform::Transform;
 use glam::{DVec2, DVec3};
+use std::sync::Arc;
 
-/// The closed set of primitives.
+/// The closed set of shapes. A mesh is one shape of many primitives (its
+/// triangles); every other shape is one primitive.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Shape {
     Sphere(Sphere),
     Quad(Quad),
+    Disk(Disk),
+    /// Shared, so the aggregate and the scene hold one copy of a large mesh.
+    Mesh(Arc<Mesh>),
+}
+
+/// The unit disk x² + y² ≤ 1, z = 0, placed by an affine transform (so an
+/// ellipse in general). It faces the transformed +z normal.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Disk {
+    to_world: Transform,
+    center: DVec3,
+    normal: DVec3,
+    area_m2: f64,
+}
+
+impl Disk {
+    /// `None` when the transform flattens the disk.
+    pub fn new(to_world: Transform) -> Option<Disk> {
+        let area_m2 = std::f64::consts::PI * to_world.vector(DVec3::X).cross(to_world.vector(DVec3::Y)).length();
+        let normal = to_world.normal(DVec3::Z).normalize_or_zero();
+        if !(area_m2 > 0.0 && area_m2.is_finite()) || normal == DVec3::ZERO {
+            return None;
+        }
+        Some(Disk { center: to_world.point(DVec3::ZERO), to_world, normal, area_m2 })
+    }
+    pub fn normal(&self) -> DVec3 {
+        self.normal
+    }
+    pub fn center(&self) -> DVec3 {
+        self.center
+    }
+    pub fn area_m2(&self) -> f64 {
+        self.area_m2
+    }
+
+    /// Axis-aligned bounds: the centre ± the ellipse's extent along each axis.
+    pub fn bounds(&self) -> (DVec3, DVec3) {
+        let a = self.to_world.vector(DVec3::X);
+        let b = self.to_world.vector(DVec3::Y);
+        let half = (a * a + b * b).map(f64::sqrt);
+        (self.center - half, self.center + half)
+    }
+
+    #[inline]
+    pub fn hit_distance(&self, ray: &Ray, t_min_m: f64, t_max_m: f64) -> Option<f64> {
+        let denom = self.normal.dot(ray.dir);
+        if denom.abs() < 1e-14 {
+            return None;
+        }
+        let t = (self.center - ray.origin).dot(self.normal) / denom;
+        if !(t > t_min_m && t < t_max_m) {
+            return None;
+        }
+        let local = self.to_world.inverse_point(ray.at(t));
+        (local.x * local.x + local.y * local.y <= 1.0).then_some(t)
+    }
+
+    fn sample_toward(&self, reference: DVec3, u: DVec2) -> Option<ShapeSample> {
+        // Uniform on the unit disk; an affine map keeps it uniform by area.
+        let r = u.x.sqrt();
+        let phi = std::f64::consts::TAU * u.y;
+        let point = self.to_world.point(DVec3::new(r * phi.cos(), r * phi.sin(), 0.0));
+        area_sample(reference, point, self.normal, self.area_m2)
+    }
+}
+
+/// A point sampled uniformly by area as seen from `reference`: the area pdf
+/// 1/A converted to solid angle, d² / (|cos θ_light| A).
+fn area_sample(reference: DVec3, point: DVec3, normal: DVec3, area_m2: f64) -> Option<ShapeSample> {
+    let to = point - reference;
+    let d2 = to.length_squared();
+    let distance_m = d2.sqrt();
+    if !(distance_m > 0.0) {
+        return None;
+    }
+    let wi = to / distance_m;
+    let cos_light = normal.dot(wi).abs();
+    if cos_light <= 0.0 {
+        return None;
+    }
+    Some(ShapeSample { point, normal, wi, distance_m, pdf: d2 / (cos_light * area_m2) })
+}
+
+/// The solid-angle pdf of an area-sampled point hit at distance `t_m` along `wi`.
+fn area_pdf(wi: DVec3, normal: DVec3, t_m: f64, area_m2: f64) -> f64 {
+    let cos_light = normal.dot(wi).abs();
+    if cos_light <= 0.0 {
+        return 0.0;
+    }
+    t_m * t_m / (cos_light * area_m2)
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -67,8 +161,13 @@ pub struct ShapeHit {
     /// Distance along the ray, metres.
     pub t_m: f64,
     pub point: DVec3,
-    /// Outward (sphere) or `edge_u × edge_v` (quad) unit normal, not flipped toward the ray.
+    /// Geometric unit normal, not flipped toward the ray: outward (sphere),
+    /// `edge_u × edge_v` (quad), transformed +z (disk), or the triangle's
+    /// (b − a) × (c − a) (mesh).
     pub normal: DVec3,
+    /// The normal shading uses: interpolated vertex normals on a mesh that
+    /// has them, else the geometric normal.
+    pub shading_normal: DVec3,
 }
 
 /// A point on a shape chosen as seen from a reference point, with the
@@ -85,40 +184,92 @@ pub struct ShapeSample {
 }
 
 impl Shape {
-    /// Nearest hit with `t_min_m < t < t_max_m`.
-    #[inline]
-    pub fn intersect(&self, ray: &Ray, t_min_m: f64, t_max_m: f64) -> Option<ShapeHit> {
-        self.hit_distance(ray, t_min_m, t_max_m).map(|t| self.surface_at(ray, t))
-    }
-
-    /// Distance to the nearest hit with `t_min_m < t < t_max_m`, without
-    /// the hit point and normal (the scene's closest-hit loop needs those
-    /// only for the winner).
-    #[inline]
-    pub fn hit_distance(&self, ray: &Ray, t_min_m: f64, t_max_m: f64) -> Option<f64> {
+    /// How many primitives the aggregate holds for this shape.
+    pub fn primitive_count(&self) -> usize {
         match self {
-            Shape::Sphere(s) => s.hit_distance(ray, t_min_m, t_max_m),
-            Shape::Quad(q) => q.hit_distance(ray, t_min_m, t_max_m),
+            Shape::Mesh(m) => m.triangle_count(),
+            _ => 1,
         }
     }
 
-    /// The hit record at distance `t_m` along a ray known to hit.
+    /// Axis-aligned bounds of primitive `index`, metres.
+    pub fn primitive_bounds(&self, index: u32) -> (DVec3, DVec3) {
+        match self {
+            Shape::Sphere(s) => (s.center - DVec3::splat(s.radius), s.center + DVec3::splat(s.radius)),
+            Shape::Quad(q) => {
+                let corners = [q.corner, q.corner + q.edge_u, q.corner + q.edge_v, q.corner + q.edge_u + q.edge_v];
+                bounds_of(&corners)
+            }
+            Shape::Disk(d) => d.bounds(),
+            Shape::Mesh(m) => bounds_of(&m.corners(index)),
+        }
+    }
+
+    /// Distance to primitive `index` with `t_min_m < t < t_max_m`; `tri` is
+    /// `ray` prepared for triangle tests.
     #[inline]
-    pub fn surface_at(&self, ray: &Ray, t_m: f64) -> ShapeHit {
+    pub fn hit_primitive(&self, index: u32, ray: &Ray, tri: &TriangleRay, t_min_m: f64, t_max_m: f64) -> Option<f64> {
+        match self {
+            Shape::Sphere(s) => s.hit_distance(ray, t_min_m, t_max_m),
+            Shape::Quad(q) => q.hit_distance(ray, t_min_m, t_max_m),
+            Shape::Disk(d) => d.hit_distance(ray, t_min_m, t_max_m),
+            Shape::Mesh(m) => m.hit_distance(index, tri, t_min_m, t_max_m),
+        }
+    }
+
+    /// Nearest hit with `t_min_m < t < t_max_m` (a mesh by a scan over its
+    /// triangles: for tests and single shapes; scenes use the aggregate).
+    pub fn intersect(&self, ray: &Ray, t_min_m: f64, t_max_m: f64) -> Option<ShapeHit> {
+        let tri = TriangleRay::new(ray);
+        let mut best = None;
+        let mut t_max = t_max_m;
+        for i in 0..self.primitive_count() as u32 {
+            if let Some(t) = self.hit_primitive(i, ray, &tri, t_min_m, t_max) {
+                t_max = t;
+                best = Some(i);
+            }
+        }
+        best.map(|i| self.surface_at(ray, t_max, i))
+    }
+
+    /// The hit record of primitive `primitive` at distance `t_m` along a ray known to hit it.
+    #[inline]
+    pub fn surface_at(&self, ray: &Ray, t_m: f64, primitive: u32) -> ShapeHit {
         let point = ray.at(t_m);
         let normal = match self {
             Shape::Sphere(s) => (point - s.center) * (1.0 / s.radius),
             Shape::Quad(q) => q.normal,
+            Shape::Disk(d) => d.normal,
+            Shape::Mesh(m) => {
+                let (normal, shading_normal) = m.normals_at(primitive, ray, t_m);
+                return ShapeHit { t_m, point, normal, shading_normal };
+            }
         };
-        ShapeHit { t_m, point, normal }
+        ShapeHit { t_m, point, normal, shading_normal: normal }
+    }
+
+    /// Surface area, m² (for choosing lights by power).
+    pub fn area_m2(&self) -> f64 {
+        match self {
+            Shape::Sphere(s) => 4.0 * std::f64::consts::PI * s.radius * s.radius,
+            Shape::Quad(q) => q.area_m2,
+            Shape::Disk(d) => d.area_m2,
+            Shape::Mesh(m) => m.area_m2(),
+        }
     }
 
     /// Samples a direction from `reference` toward the shape. Spheres are
-    /// sampled uniformly in the cone they subtend; quads uniformly by area.
+    /// sampled uniformly in the cone they subtend; quads, disks and meshes
+    /// uniformly by area.
     pub fn sample_toward(&self, reference: DVec3, u: DVec2) -> Option<ShapeSample> {
         match self {
             Shape::Sphere(s) => s.sample_toward(reference, u),
             Shape::Quad(q) => q.sample_toward(reference, u),
+            Shape::Disk(d) => d.sample_toward(reference, u),
+            Shape::Mesh(m) => {
+                let (point, normal) = m.sample_point(u);
+                area_sample(reference, point, normal, m.area_m2())
+            }
         }
     }
 
@@ -128,8 +279,29 @@ impl Shape {
         match self {
             Shape::Sphere(s) => s.pdf_toward(reference),
             Shape::Quad(q) => q.pdf_toward(wi, hit),
+            Shape::Disk(d) => area_pdf(wi, d.normal, hit.t_m, d.area_m2),
+            Shape::Mesh(m) => area_pdf(wi, hit.normal, hit.t_m, m.area_m2()),
         }
     }
+
+    /// A lower bound on the distance from `p` to any point of the shape, metres.
+    pub fn distance_lower_bound_m(&self, p: DVec3) -> f64 {
+        match self {
+            Shape::Sphere(s) => ((p - s.center).length() - s.radius).max(0.0),
+            Shape::Quad(q) => (p - q.corner()).dot(q.normal()).abs(),
+            Shape::Disk(d) => (p - d.center).dot(d.normal).abs(),
+            Shape::Mesh(m) => {
+                let (lo, hi) = m.bounds();
+                (lo - p).max(p - hi).max(DVec3::ZERO).length()
+            }
+        }
+    }
+}
+
+fn bounds_of(points: &[DVec3]) -> (DVec3, DVec3) {
+    points
+        .iter()
+        .fold((DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)), |(lo, hi), &p| (lo.min(p), hi.max(p)))
 }
 
 impl Sphere {
@@ -168,7 +340,8 @@ impl Sphere {
     pub fn intersect(&self, ray: &Ray, t_min_m: f64, t_max_m: f64) -> Option<ShapeHit> {
         self.hit_distance(ray, t_min_m, t_max_m).map(|t| {
             let point = ray.at(t);
-            ShapeHit { t_m: t, point, normal: (point - self.center) / self.radius }
+            let normal = (point - self.center) / self.radius;
+            ShapeHit { t_m: t, point, normal, shading_normal: normal }
         })
     }
 
@@ -209,7 +382,12 @@ impl Sphere {
 impl Quad {
     #[inline]
     pub fn intersect(&self, ray: &Ray, t_min_m: f64, t_max_m: f64) -> Option<ShapeHit> {
-        self.hit_distance(ray, t_min_m, t_max_m).map(|t| ShapeHit { t_m: t, point: ray.at(t), normal: self.normal })
+        self.hit_distance(ray, t_min_m, t_max_m).map(|t| ShapeHit {
+            t_m: t,
+            point: ray.at(t),
+            normal: self.normal,
+            shading_normal: self.normal,
+        })
     }
 
     #[inline]
