@@ -14,6 +14,9 @@ pub struct Camera {
     /// Full image width and height vectors on that plane.
     horizontal: DVec3,
     vertical: DVec3,
+    forward: DVec3,
+    /// Distance of the near clip plane from the pinhole, metres.
+    near_clip_m: f64,
 }
 
 impl Camera {
@@ -27,7 +30,22 @@ impl Camera {
         let half_h = (vfov_deg.to_radians() * 0.5).tan();
         let half_w = half_h * aspect;
         let top_left = look_from + forward - right * half_w + true_up * half_h;
-        Camera { origin: look_from, top_left, horizontal: right * (2.0 * half_w), vertical: -true_up * (2.0 * half_h) }
+        Camera {
+            origin: look_from,
+            top_left,
+            horizontal: right * (2.0 * half_w),
+            vertical: -true_up * (2.0 * half_h),
+            forward,
+            near_clip_m: 0.0,
+        }
+    }
+
+    /// The same camera with primary rays starting on the plane `near_clip_m`
+    /// in front of the pinhole (Mitsuba's near clip: nothing nearer is seen,
+    /// and the path's length counts from the plane).
+    pub fn with_near_clip(mut self, near_clip_m: f64) -> Camera {
+        self.near_clip_m = near_clip_m;
+        self
     }
 
     pub fn origin(&self) -> DVec3 {
@@ -38,7 +56,11 @@ impl Camera {
     #[inline]
     pub fn ray(&self, s: f64, t: f64) -> Ray {
         let target = self.top_left + self.horizontal * s + self.vertical * t;
-        Ray { origin: self.origin, dir: (target - self.origin).normalize() }
+        let dir = (target - self.origin).normalize();
+        if self.near_clip_m > 0.0 {
+            return Ray { origin: self.origin + dir * (self.near_clip_m / dir.dot(self.forward)), dir };
+        }
+        Ray { origin: self.origin, dir }
     }
 }
 

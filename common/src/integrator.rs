@@ -41,8 +41,7 @@ pub fn trace_path(
         }
     };
     let estimator = settings.estimator;
-    let light_count = scene.lights().len();
-    let light_select_pdf = if light_count > 0 { 1.0 / light_count as f64 } else { 0.0 };
+    let has_lights = !scene.lights().is_empty();
 
     let mut ray = primary;
     let mut beta = DVec3::ONE;
@@ -63,7 +62,7 @@ pub fn trace_path(
         if let Material::Emitter { radiance } = object.material {
             if hit.hit.normal.dot(ray.dir) < 0.0 {
                 let weight = estimator.emitter_hit_weight(prev_lobe == Lobe::Specular, prev_pdf, || {
-                    object.shape.pdf_toward(prev_point, ray.dir, &hit.hit) * light_select_pdf
+                    object.shape.pdf_toward(prev_point, ray.dir, &hit.hit) * scene.light_pick_pdf(hit.object)
                 });
                 emit(length_m, beta * radiance * weight);
             }
@@ -73,20 +72,21 @@ pub fn trace_path(
             break;
         }
 
-        let sp = ShadingPoint { wo: -ray.dir, normal: hit.hit.normal };
+        let sp = ShadingPoint { wo: -ray.dir, normal: hit.hit.shading_normal };
         let point = hit.hit.point;
 
-        if estimator.samples_lights() && light_count > 0 && object.material.has_diffuse_lobe() {
-            let pick = ((stream.next_f64() * light_count as f64) as usize).min(light_count - 1);
+        if estimator.samples_lights() && has_lights && object.material.has_diffuse_lobe() {
+            let choice = scene.pick_light(stream.next_f64());
             let u = stream.next_2d();
-            let light_index = scene.lights()[pick];
+            let Some(choice) = choice else { unreachable!("the scene has lights") };
+            let light_index = choice.object;
             let light = &scene.objects()[light_index as usize];
             if let (Material::Emitter { radiance }, Some(ls)) = (&light.material, light.shape.sample_toward(point, u)) {
                 let eval = object.material.eval(&sp, ls.wi);
                 if eval.pdf > 0.0 && ls.normal.dot(ls.wi) < 0.0 {
                     let shadow = Ray::spawn(point, hit.hit.normal, ls.wi);
                     if !scene.occluded(&shadow, ls.distance_m, light_index) {
-                        let pdf_light = ls.pdf * light_select_pdf;
+                        let pdf_light = ls.pdf * choice.pdf;
                         let weight = power_heuristic(pdf_light, eval.pdf) / pdf_light;
                         emit(length_m + ls.distance_m * medium_ior, beta * eval.f_cos * *radiance * weight);
                     }

@@ -8,17 +8,29 @@ use std::f64::consts::FRAC_1_PI;
 /// RGB, linear. Reflectances in [0, 1]; radiance in W·sr⁻¹·m⁻² per channel.
 pub type Rgb = DVec3;
 
+/// Which sides of a surface scatter light.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Sides {
+    /// Both, each about the normal flipped toward the viewer.
+    #[default]
+    Both,
+    /// Only the side the shading normal points to; seen from behind the
+    /// surface is black (Mitsuba's one-sided BSDFs).
+    Front,
+}
+
 /// The closed set of materials.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Material {
     /// Ideal diffuse reflector.
-    Lambertian { albedo: Rgb },
+    Lambertian { albedo: Rgb, sides: Sides },
     /// Mirror reflection perturbed by a uniform offset in a ball of radius
     /// `fuzz` (fuzz 0 is a perfect mirror). Has no closed-form pdf, so it is
     /// treated as a specular lobe: no light sampling at its vertices.
-    Metal { albedo: Rgb, fuzz: f64 },
-    /// Clear glass with refractive index `ior` (relative to vacuum); light
-    /// inside travels `ior` times its geometric length of optical path.
+    Metal { albedo: Rgb, fuzz: f64, sides: Sides },
+    /// Clear glass with refractive index `ior` relative to the outside
+    /// (interior over exterior index); light inside travels `ior` times its
+    /// geometric length of optical path, as every path starts outside.
     Dielectric { ior: f64 },
     /// Area light, emitting `radiance` from the front side (sphere: outward;
     /// quad: along edge_u × edge_v). Absorbs everything it is hit by.
@@ -52,7 +64,7 @@ pub struct BsdfSample {
 pub struct ShadingPoint {
     /// Unit direction toward where the path came from.
     pub wo: DVec3,
-    /// Geometric unit normal, outward (not flipped).
+    /// Shading unit normal, outward (not flipped).
     pub normal: DVec3,
 }
 
@@ -61,6 +73,12 @@ impl ShadingPoint {
     #[inline]
     pub fn facing_normal(&self) -> DVec3 {
         if self.wo.dot(self.normal) >= 0.0 { self.normal } else { -self.normal }
+    }
+
+    /// Whether a surface with these sides scatters toward `wo`.
+    #[inline]
+    fn scatters(&self, sides: Sides) -> bool {
+        sides == Sides::Both || self.wo.dot(self.normal) > 0.0
     }
 }
 
@@ -73,7 +91,10 @@ impl Material {
     /// Samples wi. `None` means the path is absorbed.
     pub fn sample(&self, sp: &ShadingPoint, stream: &mut SampleStream) -> Option<BsdfSample> {
         match *self {
-            Material::Lambertian { albedo } => {
+            Material::Lambertian { albedo, sides } => {
+                if !sp.scatters(sides) {
+                    return None;
+                }
                 let n = sp.facing_normal();
                 let local = square_to_cosine_hemisphere(stream.next_2d());
                 let wi = Frame::from_normal(n).to_world(local);
@@ -83,7 +104,10 @@ impl Material {
                 }
                 Some(BsdfSample { wi, weight: albedo, pdf, lobe: Lobe::Diffuse, medium_ior: 1.0 })
             }
-            Material::Metal { albedo, fuzz } => {
+            Material::Metal { albedo, fuzz, sides } => {
+                if !sp.scatters(sides) {
+                    return None;
+                }
                 let n = sp.facing_normal();
                 let mirror = reflect(sp.wo, n);
                 // Always draw the ball point so a fuzz-0 mirror uses the same
@@ -126,9 +150,9 @@ impl Material {
     /// sampling wi, for lobes that have a pdf. Zero elsewhere.
     pub fn eval(&self, sp: &ShadingPoint, wi: DVec3) -> BsdfEval {
         match *self {
-            Material::Lambertian { albedo } => {
+            Material::Lambertian { albedo, sides } => {
                 let cos = sp.facing_normal().dot(wi);
-                if cos <= 0.0 {
+                if cos <= 0.0 || !sp.scatters(sides) {
                     return BsdfEval { f_cos: DVec3::ZERO, pdf: 0.0 };
                 }
                 BsdfEval { f_cos: albedo * (FRAC_1_PI * cos), pdf: cosine_hemisphere_pdf(cos) }
@@ -174,7 +198,7 @@ mod tests {
 
     #[test]
     fn lambertian_eval_matches_sample() {
-        let m = Material::Lambertian { albedo: DVec3::new(0.5, 0.6, 0.7) };
+        let m = Material::Lambertian { albedo: DVec3::new(0.5, 0.6, 0.7), sides: Sides::Both };
         let sp = ShadingPoint { wo: DVec3::new(0.0, 0.6, 0.8), normal: DVec3::Z };
         let mut stream = SampleStream::new(1, 2, 3);
         for _ in 0..100 {
@@ -187,10 +211,23 @@ mod tests {
 
     #[test]
     fn perfect_mirror_reflects_exactly() {
-        let m = Material::Metal { albedo: DVec3::ONE, fuzz: 0.0 };
+        let m = Material::Metal { albedo: DVec3::ONE, fuzz: 0.0, sides: Sides::Both };
         let wo = DVec3::new(0.6, 0.0, 0.8);
         let s = m.sample(&ShadingPoint { wo, normal: DVec3::Z }, &mut SampleStream::new(0, 0, 0)).expect("sample");
         assert!((s.wi - DVec3::new(-0.6, 0.0, 0.8)).length() < 1e-12);
+    }
+
+    /// A one-sided surface is black from behind: no sample, no value.
+    #[test]
+    fn one_sided_is_black_from_behind() {
+        let m = Material::Lambertian { albedo: DVec3::ONE, sides: Sides::Front };
+        let behind = ShadingPoint { wo: DVec3::new(0.0, 0.6, -0.8), normal: DVec3::Z };
+        assert!(m.sample(&behind, &mut SampleStream::new(0, 0, 0)).is_none());
+        assert_eq!(m.eval(&behind, -DVec3::Z).f_cos, DVec3::ZERO);
+        let front = ShadingPoint { wo: DVec3::new(0.0, 0.6, 0.8), normal: DVec3::Z };
+        assert!(m.sample(&front, &mut SampleStream::new(0, 0, 0)).is_some());
+        let mirror = Material::Metal { albedo: DVec3::ONE, fuzz: 0.0, sides: Sides::Front };
+        assert!(mirror.sample(&behind, &mut SampleStream::new(0, 0, 0)).is_none());
     }
 
     /// Refraction obeys Snell's law and energy is split by Fresnel.

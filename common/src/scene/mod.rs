@@ -1,86 +1,22 @@
-//! Scenes: the JSON file format, its validation into an internal scene, and the built-in gilded room.
+//! Scenes: a validated scene (objects, lights chosen by power, the
+//! aggregate), and the built-in gilded room. The JSON format is `spec`,
+//! mesh files come through `assets`.
+
+mod assets;
+mod spec;
+
+pub use assets::{AssetError, AssetResolver, FsAssets, MeshRef, NoAssets, sha256_hex};
+pub use spec::{
+    CameraSpec, FieldOfView, FovAxis, MAX_OBJECTS, MAX_SCENE_TRIANGLES, MaterialSpec, MatrixRows, ObjectSpec,
+    SceneError, SceneSpec, ShapeSpec, cube_mesh,
+};
 
 use crate::aggregate::Aggregate;
 use crate::camera::Camera;
-use crate::material::{Material, Rgb};
+use crate::material::Material;
 use crate::ray::Ray;
-use crate::shape::{Quad, Shape, ShapeHit, Sphere};
+use crate::shape::{Shape, ShapeHit};
 use glam::DVec3;
-use serde::{Deserialize, Serialize};
-
-/// A scene as written in a file.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SceneSpec {
-    pub camera: CameraSpec,
-    pub objects: Vec<ObjectSpec>,
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct CameraSpec {
-    /// Pinhole position, metres.
-    pub look_from: [f64; 3],
-    pub look_at: [f64; 3],
-    pub up: [f64; 3],
-    /// Vertical field of view, degrees.
-    pub vfov_deg: f64,
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ObjectSpec {
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub name: Option<String>,
-    pub shape: ShapeSpec,
-    pub material: MaterialSpec,
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "type", rename_all = "lowercase", deny_unknown_fields)]
-pub enum ShapeSpec {
-    /// Centre and radius in metres.
-    Sphere { center: [f64; 3], radius: f64 },
-    /// The parallelogram corner + a·edge_u + b·edge_v, a, b in [0, 1];
-    /// it faces (and an emitting quad emits) along edge_u × edge_v.
-    Quad { corner: [f64; 3], edge_u: [f64; 3], edge_v: [f64; 3] },
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "type", rename_all = "lowercase", deny_unknown_fields)]
-pub enum MaterialSpec {
-    Lambertian {
-        albedo: [f64; 3],
-    },
-    /// fuzz 0 is a perfect mirror.
-    Metal {
-        albedo: [f64; 3],
-        fuzz: f64,
-    },
-    Dielectric {
-        ior: f64,
-    },
-    /// Radiance, W·sr⁻¹·m⁻² per channel.
-    Emitter {
-        radiance: [f64; 3],
-    },
-}
-
-/// Why a scene was rejected. `path` names the field (`objects[3].shape.radius`).
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum SceneError {
-    #[error("{path}: {reason}")]
-    Invalid { path: String, reason: String },
-    #[error("scene JSON at {path} (line {line}, column {column}): {reason}")]
-    Syntax { path: String, line: usize, column: usize, reason: String },
-}
-
-fn invalid(path: impl Into<String>, reason: impl Into<String>) -> SceneError {
-    SceneError::Invalid { path: path.into(), reason: reason.into() }
-}
-
-/// Most objects a scene may hold (intersection is a linear scan).
-pub const MAX_OBJECTS: usize = 10_000;
 
 /// One validated object.
 #[derive(Debug, Clone, PartialEq)]
@@ -97,6 +33,11 @@ pub struct Scene {
     objects: Vec<Object>,
     /// Indices into `objects` of the emitters.
     lights: Vec<u32>,
+    /// Running sums of the emitters' powers over `lights`, normalised to end at 1.
+    light_cdf: Vec<f64>,
+    /// Per object: the probability that next-event estimation picks it (0
+    /// for non-emitters).
+    light_pick_pdf: Vec<f64>,
     /// The shapes again, in the layout the hit loops want.
     aggregate: Aggregate,
 }
@@ -108,114 +49,72 @@ pub struct SceneHit {
     pub hit: ShapeHit,
 }
 
-impl SceneSpec {
-    /// Parses and validates a scene file's text.
-    pub fn parse(json: &str) -> Result<Scene, SceneError> {
-        let de = &mut serde_json::Deserializer::from_str(json);
-        let spec: SceneSpec = serde_path_to_error::deserialize(de).map_err(|e| {
-            let path = e.path().to_string();
-            let inner = e.into_inner();
-            SceneError::Syntax { path, line: inner.line(), column: inner.column(), reason: inner.to_string() }
-        })?;
-        spec.validate()
-    }
-
-    pub fn validate(&self) -> Result<Scene, SceneError> {
-        let c = &self.camera;
-        let look_from = vector("camera.look_from", c.look_from)?;
-        let look_at = vector("camera.look_at", c.look_at)?;
-        let up = vector("camera.up", c.up)?;
-        let forward = look_at - look_from;
-        if !(forward.length() > 0.0) {
-            return Err(invalid("camera.look_at", "must differ from camera.look_from"));
-        }
-        if !(forward.normalize().cross(up).length() > 1e-9) {
-            return Err(invalid("camera.up", "must be non-zero and not parallel to the view direction"));
-        }
-        if !(c.vfov_deg > 0.0 && c.vfov_deg < 180.0) {
-            return Err(invalid("camera.vfov_deg", format!("must be in (0, 180) degrees, got {}", c.vfov_deg)));
-        }
-        if self.objects.is_empty() {
-            return Err(invalid("objects", "must hold at least one object"));
-        }
-        if self.objects.len() > MAX_OBJECTS {
-            return Err(invalid("objects", format!("at most {MAX_OBJECTS} objects, got {}", self.objects.len())));
-        }
-        let mut objects = Vec::with_capacity(self.objects.len());
-        let mut lights = Vec::new();
-        for (i, o) in self.objects.iter().enumerate() {
-            let at = |field: &str| format!("objects[{i}].{field}");
-            let shape = match &o.shape {
-                ShapeSpec::Sphere { center, radius } => {
-                    let center = vector(&at("shape.center"), *center)?;
-                    if !(radius.is_finite() && *radius > 0.0) {
-                        return Err(invalid(at("shape.radius"), format!("must be > 0, got {radius}")));
-                    }
-                    Shape::Sphere(Sphere { center, radius: *radius })
-                }
-                ShapeSpec::Quad { corner, edge_u, edge_v } => {
-                    let corner = vector(&at("shape.corner"), *corner)?;
-                    let edge_u = vector(&at("shape.edge_u"), *edge_u)?;
-                    let edge_v = vector(&at("shape.edge_v"), *edge_v)?;
-                    Shape::Quad(
-                        Quad::new(corner, edge_u, edge_v)
-                            .ok_or_else(|| invalid(at("shape.edge_v"), "edges must be non-zero and not parallel"))?,
-                    )
-                }
-            };
-            let material = match &o.material {
-                MaterialSpec::Lambertian { albedo } => {
-                    Material::Lambertian { albedo: reflectance(&at("material.albedo"), *albedo)? }
-                }
-                MaterialSpec::Metal { albedo, fuzz } => {
-                    let albedo = reflectance(&at("material.albedo"), *albedo)?;
-                    if !(0.0..=1.0).contains(fuzz) {
-                        return Err(invalid(at("material.fuzz"), format!("must be in [0, 1], got {fuzz}")));
-                    }
-                    Material::Metal { albedo, fuzz: *fuzz }
-                }
-                MaterialSpec::Dielectric { ior } => {
-                    if !(ior.is_finite() && *ior >= 1.0 && *ior <= 10.0) {
-                        return Err(invalid(at("material.ior"), format!("must be in [1, 10], got {ior}")));
-                    }
-                    Material::Dielectric { ior: *ior }
-                }
-                MaterialSpec::Emitter { radiance } => {
-                    let radiance = vector(&at("material.radiance"), *radiance)?;
-                    if radiance.min_element() < 0.0 {
-                        return Err(invalid(
-                            at("material.radiance"),
-                            format!("must be ≥ 0, got {:?}", radiance.to_array()),
-                        ));
-                    }
-                    lights.push(i as u32);
-                    Material::Emitter { radiance }
-                }
-            };
-            objects.push(Object { name: o.name.clone(), shape, material });
-        }
-        let aggregate = Aggregate::new(objects.iter().map(|o| &o.shape));
-        Ok(Scene { spec: self.clone(), objects, lights, aggregate })
-    }
-}
-
-fn vector(path: &str, v: [f64; 3]) -> Result<DVec3, SceneError> {
-    if v.iter().all(|x| x.is_finite()) {
-        Ok(DVec3::from_array(v))
-    } else {
-        Err(invalid(path, format!("must be finite, got {v:?}")))
-    }
-}
-
-fn reflectance(path: &str, v: [f64; 3]) -> Result<Rgb, SceneError> {
-    if v.iter().all(|x| (0.0..=1.0).contains(x)) {
-        Ok(DVec3::from_array(v))
-    } else {
-        Err(invalid(path, format!("each channel must be in [0, 1], got {v:?}")))
-    }
+/// A light chosen for next-event estimation, and the probability of that choice.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LightChoice {
+    pub object: u32,
+    pub pdf: f64,
 }
 
 impl Scene {
+    /// Indexes validated objects: the emitters and their power distribution
+    /// (π · mean radiance · area, what a one-sided Lambertian emitter
+    /// radiates), and the aggregate.
+    fn from_objects(spec: SceneSpec, objects: Vec<Object>) -> Scene {
+        let mut lights = Vec::new();
+        let mut powers = Vec::new();
+        for (i, o) in objects.iter().enumerate() {
+            if let Material::Emitter { radiance } = o.material {
+                lights.push(i as u32);
+                powers.push(std::f64::consts::PI * radiance.element_sum() / 3.0 * o.shape.area_m2());
+            }
+        }
+        let total: f64 = powers.iter().sum();
+        let mut light_pick_pdf = vec![0.0; objects.len()];
+        let mut light_cdf = Vec::with_capacity(lights.len());
+        if total > 0.0 && total.is_finite() {
+            let mut acc = 0.0;
+            for (&i, p) in lights.iter().zip(&powers) {
+                light_pick_pdf[i as usize] = p / total;
+                acc += p / total;
+                light_cdf.push(acc);
+            }
+        } else {
+            // Every emitter black (or power beyond f64): pick uniformly.
+            for (k, &i) in lights.iter().enumerate() {
+                light_pick_pdf[i as usize] = 1.0 / lights.len() as f64;
+                light_cdf.push((k + 1) as f64 / lights.len() as f64);
+            }
+        }
+        if let Some(last) = light_cdf.last_mut() {
+            *last = 1.0;
+        }
+        let aggregate = Aggregate::new(objects.iter().map(|o| &o.shape));
+        Scene { spec, objects, lights, light_cdf, light_pick_pdf, aggregate }
+    }
+
+    /// The light that `u` in [0, 1) picks, by power. `None` without emitters.
+    #[inline]
+    pub fn pick_light(&self, u: f64) -> Option<LightChoice> {
+        if self.lights.is_empty() {
+            return None;
+        }
+        let k = self.light_cdf.partition_point(|&c| c <= u).min(self.lights.len() - 1);
+        let object = self.lights[k];
+        Some(LightChoice { object, pdf: self.light_pick_pdf[object as usize] })
+    }
+
+    /// The probability that [`Scene::pick_light`] picks object `object`.
+    #[inline]
+    pub fn light_pick_pdf(&self, object: u32) -> f64 {
+        self.light_pick_pdf[object as usize]
+    }
+
+    /// The aggregate (its BVH's size, and the linear oracle, for tests and benchmarks).
+    pub fn aggregate(&self) -> &Aggregate {
+        &self.aggregate
+    }
+
     /// The spec this scene was validated from.
     pub fn spec(&self) -> &SceneSpec {
         &self.spec
@@ -233,13 +132,19 @@ impl Scene {
     /// The camera for an image of this aspect ratio (width / height).
     pub fn camera(&self, aspect: f64) -> Camera {
         let c = &self.spec.camera;
+        let vfov_deg = match (c.vfov_deg, c.fov) {
+            (Some(v), _) => v,
+            (None, Some(f)) => f.vertical_deg(aspect),
+            (None, None) => unreachable!("validated: one of vfov_deg and fov"),
+        };
         Camera::new(
             DVec3::from_array(c.look_from),
             DVec3::from_array(c.look_at),
             DVec3::from_array(c.up),
-            c.vfov_deg,
+            vfov_deg,
             aspect,
         )
+        .with_near_clip(c.near_clip_m.unwrap_or(0.0))
     }
 
     /// Nearest hit along the ray with distance in (0, t_max_m).
@@ -272,7 +177,9 @@ impl Scene {
             .iter()
             .map(|&i| self.objects[i as usize].shape.distance_lower_bound_m(eye))
             .fold(f64::INFINITY, f64::min);
-        nearest / crate::SPEED_OF_LIGHT_M_PER_S
+        // Lengths count from the near clip plane: at most that much less.
+        let near = self.spec.camera.near_clip_m.unwrap_or(0.0);
+        (nearest - near).max(0.0) / crate::SPEED_OF_LIGHT_M_PER_S
     }
 
     /// The default scene, the gilded room of the original toy (ARCHITECTURE.md, "The default scene").
@@ -289,13 +196,15 @@ pub fn gilded_room_spec() -> SceneSpec {
         shape: ShapeSpec::Sphere { center, radius },
         material,
     };
-    let lambert = |albedo| MaterialSpec::Lambertian { albedo };
+    let lambert = |albedo| MaterialSpec::Lambertian { albedo, one_sided: false };
     SceneSpec {
         camera: CameraSpec {
             look_from: [0.0, 0.27, 0.85],
             look_at: [0.0, 0.27, 0.0],
             up: [0.0, 1.0, 0.0],
-            vfov_deg: 40.0,
+            vfov_deg: Some(40.0),
+            fov: None,
+            near_clip_m: None,
         },
         objects: vec![
             sphere("floor", [0.0, -1000.0, 0.0], 1000.0, lambert(cream)),
@@ -307,7 +216,7 @@ pub fn gilded_room_spec() -> SceneSpec {
                 "gold sphere",
                 [-0.10, 0.10, -0.30],
                 0.10,
-                MaterialSpec::Metal { albedo: [1.00, 0.78, 0.35], fuzz: 0.02 },
+                MaterialSpec::Metal { albedo: [1.00, 0.78, 0.35], fuzz: 0.02, one_sided: false },
             ),
             sphere("satin-gold sphere", [0.13, 0.08, -0.20], 0.08, lambert([0.78, 0.58, 0.22])),
             sphere("emitter", [0.0, 0.50, -0.30], 0.04, MaterialSpec::Emitter { radiance: [50.0, 38.0, 18.0] }),
@@ -332,13 +241,13 @@ mod tests {
 
     #[test]
     fn shipped_file_is_the_built_in_scene() {
-        let text = include_str!("../../scenes/gilded-room.json");
+        let text = include_str!("../../../scenes/gilded-room.json");
         assert_eq!(SceneSpec::parse(text).expect("valid"), Scene::gilded_room());
     }
 
     #[test]
     fn shipped_example_scene_is_valid() {
-        let scene = SceneSpec::parse(include_str!("../../scenes/floor-and-light.json")).expect("valid");
+        let scene = SceneSpec::parse(include_str!("../../../scenes/floor-and-light.json")).expect("valid");
         assert_eq!((scene.objects().len(), scene.lights().len()), (2, 1));
     }
 
@@ -389,9 +298,9 @@ mod tests {
         // the shape; the message names the offending value.
         assert!(e.contains("objects[1].shape") && e.contains("\"big\""), "{e}");
         let e = error_of(&with_object(
-            r#"{"shape": {"type": "cube"}, "material": {"type": "lambertian", "albedo": [1,1,1]}}"#,
+            r#"{"shape": {"type": "cylinder"}, "material": {"type": "lambertian", "albedo": [1,1,1]}}"#,
         ));
-        assert!(e.contains("objects[1].shape") && e.contains("cube"), "{e}");
+        assert!(e.contains("objects[1].shape") && e.contains("cylinder"), "{e}");
         let e = error_of(r#"{"camera": {"look_from": [0,0,1]}"#);
         assert!(e.contains("line 1"), "{e}");
     }
