@@ -1,6 +1,6 @@
 //! Jobs and units of work: what a user asks for, and the planner that cuts a frame into tiles × sample ranges.
 
-use crate::scene::{Scene, SceneError, SceneSpec, gilded_room_spec};
+use crate::scene::{AssetResolver, NoAssets, Scene, SceneError, SceneSpec, gilded_room_spec};
 use crate::settings::{RenderSettings, RenderSettingsSpec, SettingsError};
 use serde::{Deserialize, Serialize};
 
@@ -65,8 +65,14 @@ pub struct ValidJob {
 }
 
 impl JobSpec {
+    /// Validates a job whose scene has no meshes.
     pub fn validate(&self) -> Result<ValidJob, JobError> {
-        let scene = self.scene.validate()?;
+        self.validate_with(&NoAssets)
+    }
+
+    /// Validates, reading the scene's meshes through `assets`.
+    pub fn validate_with(&self, assets: &dyn AssetResolver) -> Result<ValidJob, JobError> {
+        let scene = self.scene.validate_with(assets)?;
         let mut settings = self.settings.validate()?;
         if self.settings.auto_window {
             let skip = settings.empty_leading_bins(scene.earliest_arrival_s());

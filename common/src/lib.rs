@@ -14,6 +14,7 @@ pub mod bvh;
 pub mod camera;
 pub mod chunk;
 pub mod estimator;
+pub mod filter;
 pub mod histogram;
 pub mod integrator;
 pub mod job;

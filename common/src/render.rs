@@ -1,6 +1,7 @@
 //! Rendering one unit: every pixel of a tile, a range of samples each, on all cores.
 
 use crate::camera::Camera;
+use crate::filter::PixelFilter;
 use crate::histogram::TileHistogram;
 use crate::integrator::trace_path;
 use crate::job::{TileRect, Unit};
@@ -118,7 +119,14 @@ fn trace_pixel(
     for sample in unit.samples.start..unit.samples.end() {
         let mut stream = SampleStream::with_sampler(settings.sampler(), settings.seed(), pixel_index, sample);
         let jitter = stream.next_2d();
-        let ray = camera.ray((x as f64 + jitter.x) / w, (y as f64 + jitter.y) / h);
+        let ray = match settings.filter() {
+            PixelFilter::Box => camera.ray((x as f64 + jitter.x) / w, (y as f64 + jitter.y) / h),
+            filter => {
+                // The sample still belongs to pixel (x, y), wherever its offset lands.
+                let offset = filter.sample_offset(jitter);
+                camera.ray((x as f64 + 0.5 + offset.x) / w, (y as f64 + 0.5 + offset.y) / h)
+            }
+        };
         dropped += trace_path(scene, ray, &mut stream, settings.path(), &mut deposit).dropped as u64;
     }
     dropped
