@@ -119,7 +119,7 @@ fn trace_pixel(
     for sample in unit.samples.start..unit.samples.end() {
         let mut stream = SampleStream::with_sampler(settings.sampler(), settings.seed(), pixel_index, sample);
         let jitter = stream.next_2d();
-        let ray = match settings.filter() {
+        let ray = match scene.pixel_filter() {
             PixelFilter::Box => camera.ray((x as f64 + jitter.x) / w, (y as f64 + jitter.y) / h),
             filter => {
                 // The sample still belongs to pixel (x, y), wherever its offset lands.

@@ -1,7 +1,6 @@
 //! Render settings: the user-facing spec (serde, CLI) and its validated form.
 
 use crate::estimator::{Estimator, PathSettings};
-use crate::filter::PixelFilter;
 use crate::pulse::{Pulse, TimeBins};
 use crate::sampler::Sampler;
 use serde::{Deserialize, Serialize};
@@ -57,13 +56,6 @@ pub struct RenderSettingsSpec {
     /// left out when written, so those jobs keep their ids.
     #[serde(default = "Sampler::unspecified", skip_serializing_if = "Sampler::is_unspecified")]
     pub sampler: Sampler,
-    /// The pixel filter (box when absent, and then not written).
-    #[serde(default, skip_serializing_if = "PixelFilter::is_box")]
-    pub filter: PixelFilter,
-    /// Russian roulette applies after this many bounces (3 when absent;
-    /// Mitsuba's rr_depth d is d − 1 here).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub russian_roulette_after: Option<u32>,
 }
 
 impl Default for RenderSettingsSpec {
@@ -82,8 +74,6 @@ impl Default for RenderSettingsSpec {
             seed: 1,
             auto_window: false,
             sampler: Sampler::default(),
-            filter: PixelFilter::Box,
-            russian_roulette_after: None,
         }
     }
 }
@@ -138,13 +128,6 @@ impl RenderSettingsSpec {
         if self.max_depth == 0 || self.max_depth > MAX_DEPTH {
             return err("max_depth", format!("must be in 1..={MAX_DEPTH}, got {}", self.max_depth));
         }
-        if let Err(reason) = self.filter.check() {
-            return err("filter", reason);
-        }
-        let russian_roulette_after = self.russian_roulette_after.unwrap_or(RUSSIAN_ROULETTE_AFTER_BOUNCES);
-        if russian_roulette_after > MAX_DEPTH {
-            return err("russian_roulette_after", format!("must be in 0..={MAX_DEPTH}, got {russian_roulette_after}"));
-        }
         let bins = TimeBins::new(self.t0_ps * 1e-12, self.dt_ps * 1e-12, self.bins)
             .ok_or_else(|| SettingsError { field: "dt_ps", reason: "does not form a valid time window".into() })?;
         let sigma_s = self.sigma_ps * 1e-12;
@@ -154,7 +137,11 @@ impl RenderSettingsSpec {
             PulseShape::Gaussian => Pulse::Gaussian { sigma_s },
             PulseShape::Box => Pulse::Box { width_s: sigma_s * 12f64.sqrt() },
         };
-        let path = PathSettings { estimator: self.estimator, max_depth: self.max_depth, russian_roulette_after };
+        let path = PathSettings {
+            estimator: self.estimator,
+            max_depth: self.max_depth,
+            russian_roulette_after: RUSSIAN_ROULETTE_AFTER_BOUNCES,
+        };
         Ok(RenderSettings { spec: self.clone(), bins, pulse, path })
     }
 }
@@ -210,9 +197,6 @@ impl RenderSettings {
     }
     pub fn sampler(&self) -> Sampler {
         self.spec.sampler
-    }
-    pub fn filter(&self) -> PixelFilter {
-        self.spec.filter
     }
 }
 

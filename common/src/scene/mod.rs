@@ -13,6 +13,7 @@ pub use spec::{
 
 use crate::aggregate::Aggregate;
 use crate::camera::Camera;
+use crate::filter::PixelFilter;
 use crate::material::Material;
 use crate::ray::Ray;
 use crate::shape::{Shape, ShapeHit};
@@ -115,6 +116,11 @@ impl Scene {
         &self.aggregate
     }
 
+    /// The camera's pixel filter.
+    pub fn pixel_filter(&self) -> PixelFilter {
+        self.spec.camera.filter
+    }
+
     /// The spec this scene was validated from.
     pub fn spec(&self) -> &SceneSpec {
         &self.spec
@@ -205,6 +211,7 @@ pub fn gilded_room_spec() -> SceneSpec {
             vfov_deg: Some(40.0),
             fov: None,
             near_clip_m: None,
+            filter: PixelFilter::Box,
         },
         objects: vec![
             sphere("floor", [0.0, -1000.0, 0.0], 1000.0, lambert(cream)),

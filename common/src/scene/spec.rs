@@ -3,6 +3,7 @@
 
 use super::assets::{AssetResolver, MeshRef, NoAssets};
 use super::{Object, Scene};
+use crate::filter::PixelFilter;
 use crate::material::{Material, Rgb, Sides};
 use crate::mesh::{Mesh, MeshData, MeshFormat};
 use crate::shape::{Disk, Quad, Shape, Sphere};
@@ -38,6 +39,10 @@ pub struct CameraSpec {
     /// there (as mitransient counts it); absent is 0.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub near_clip_m: Option<f64>,
+    /// How a pixel integrates the image plane (box when absent, and then not
+    /// written). A camera property here, as a film's in Mitsuba.
+    #[serde(default, skip_serializing_if = "PixelFilter::is_box")]
+    pub filter: PixelFilter,
 }
 
 /// A field of view along one image axis (Mitsuba's `fov` and `fov_axis`).
@@ -224,6 +229,9 @@ impl SceneSpec {
             if !(near.is_finite() && near >= 0.0) {
                 return Err(invalid("camera.near_clip_m", format!("must be ≥ 0 metres, got {near}")));
             }
+        }
+        if let Err(reason) = c.filter.check() {
+            return Err(invalid("camera.filter", reason));
         }
         if self.objects.is_empty() {
             return Err(invalid("objects", "must hold at least one object"));
