@@ -26,6 +26,7 @@ pub mod render;
 pub mod sampler;
 pub mod sampling;
 pub mod scene;
+pub mod scene_file;
 pub mod settings;
 pub mod shape;
 pub mod transform;

@@ -90,6 +90,18 @@ pub struct FsAssets {
     pub root: PathBuf,
 }
 
+impl FsAssets {
+    /// Names `file` (relative to the root) by its current bytes' hash.
+    pub fn hash_file(&self, file: &str) -> Result<MeshRef, AssetError> {
+        let mut mesh = MeshRef { file: file.to_string(), sha256: "0".repeat(64) };
+        mesh.check()?;
+        let bytes = std::fs::read(self.root.join(file))
+            .map_err(|e| AssetError::Unreadable { file: file.to_string(), reason: e.to_string() })?;
+        mesh.sha256 = sha256_hex(&bytes);
+        Ok(mesh)
+    }
+}
+
 impl AssetResolver for FsAssets {
     fn mesh_bytes(&self, mesh: &MeshRef) -> Result<Vec<u8>, AssetError> {
         mesh.check()?;
