@@ -188,19 +188,29 @@ impl Bvh {
     }
 }
 
-/// Slab test against the node's box within (0, t_max). The far distance is
-/// widened by a few ulps (pbrt's 1 + 2γ₃) so rounding never drops a grazing hit.
+/// Slab test against the node's box within (0, t_max). A primitive's own
+/// hit distance carries an error of a few ulps of the coordinates'
+/// magnitudes (not of the distance), so a box nearer than `t_max` by less
+/// than that could still hold a hit below `t_max`: each slab is widened by
+/// `BOX_SLACK` × those magnitudes, in distance, so no such box is culled.
 #[inline]
 fn hits_box(node: &Node, origin: DVec3, inv: DVec3, t_max: f64) -> bool {
     let mut t0 = 0.0f64;
     let mut t1 = t_max;
     for a in 0..3 {
-        let lo = (node.lo[a] as f64 - origin[a]) * inv[a];
-        let hi = (node.hi[a] as f64 - origin[a]) * inv[a];
-        let (near, far) = if lo <= hi { (lo, hi) } else { (hi, lo) };
+        let (lo, hi) = (node.lo[a] as f64, node.hi[a] as f64);
+        let near_plane = (lo - origin[a]) * inv[a];
+        let far_plane = (hi - origin[a]) * inv[a];
+        let (near, far) = if near_plane <= far_plane { (near_plane, far_plane) } else { (far_plane, near_plane) };
+        let slack = if inv[a].is_finite() {
+            BOX_SLACK * (lo.abs().max(hi.abs()) + origin[a].abs()) * inv[a].abs()
+        } else {
+            0.0 // a ray parallel to the slab: inside it or not, exactly
+        };
         // NaN (0 · ∞ on a slab boundary) leaves the interval as it is.
+        let near = near - slack;
+        let far = far + slack;
         t0 = if near > t0 { near } else { t0 };
-        let far = far * (1.0 + 6.0 * f64::EPSILON);
         t1 = if far < t1 { far } else { t1 };
         if t0 > t1 {
             return false;
@@ -208,6 +218,9 @@ fn hits_box(node: &Node, origin: DVec3, inv: DVec3, t_max: f64) -> bool {
     }
     true
 }
+
+/// See [`hits_box`]: 64 ulps of the coordinates' magnitude.
+const BOX_SLACK: f64 = 64.0 * f64::EPSILON;
 
 fn leaf(bounds: Bounds, offset: usize, count: usize) -> Node {
     Node { lo: bounds.lo, hi: bounds.hi, offset: offset as u32, count: count as u16, axis: 0 }

@@ -1,6 +1,7 @@
 //! Integration tests of the transient core: physics against geometry and
 //! closed forms, determinism, and the EXR chunk codec.
 
+mod bvh;
 mod chunk;
 mod determinism;
 mod estimators;
@@ -9,3 +10,4 @@ mod gilded_digest;
 mod physics;
 mod samplers;
 mod support;
+mod terrain;

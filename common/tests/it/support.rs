@@ -81,3 +81,27 @@ pub fn closed_box() -> Scene {
     );
     SceneSpec::parse(&json).expect("closed box is valid")
 }
+
+/// Mesh files held in memory, by name (hashes verified as a file resolver does).
+#[derive(Debug, Default)]
+pub struct MapAssets(pub std::collections::HashMap<String, Vec<u8>>);
+
+impl lux_common::scene::AssetResolver for MapAssets {
+    fn mesh_bytes(&self, mesh: &lux_common::scene::MeshRef) -> Result<Vec<u8>, lux_common::scene::AssetError> {
+        let bytes = self.0.get(&mesh.file).cloned().ok_or_else(|| lux_common::scene::AssetError::Unreadable {
+            file: mesh.file.clone(),
+            reason: "not in the map".into(),
+        })?;
+        mesh.verify(bytes)
+    }
+}
+
+/// The repository's `scenes/` directory.
+pub fn scenes_dir() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes")
+}
+
+/// FNV-1a over every f64's bits of a histogram.
+pub fn digest(values: &[f64]) -> u64 {
+    values.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, v| (h ^ v.to_bits()).wrapping_mul(0x0000_0100_0000_01b3))
+}
