@@ -7,6 +7,7 @@ mod determinism;
 mod estimators;
 mod extremes;
 mod gilded_digest;
+mod mitsuba;
 mod physics;
 mod samplers;
 mod support;
