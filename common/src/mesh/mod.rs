@@ -164,6 +164,11 @@ impl Mesh {
     pub fn area_m2(&self) -> f64 {
         self.area_m2
     }
+    /// Bytes held: positions, normals, triangles and the area CDF.
+    pub fn memory_bytes(&self) -> usize {
+        (self.positions.len() + self.normals.len()) * std::mem::size_of::<DVec3>()
+            + self.triangles.len() * (std::mem::size_of::<[u32; 3]>() + std::mem::size_of::<f64>())
+    }
     pub fn has_vertex_normals(&self) -> bool {
         !self.normals.is_empty()
     }
