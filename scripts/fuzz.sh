@@ -15,7 +15,7 @@ cd "$(dirname "$0")/.."
 seconds=${1:-120}
 shift || true
 targets=("$@")
-[ ${#targets[@]} -gt 0 ] || targets=(scene chunk)
+[ ${#targets[@]} -gt 0 ] || targets=(scene chunk mesh_obj mesh_ply mitsuba_xml)
 
 export RUSTC_BOOTSTRAP=1
 if ! cargo fuzz --version >/dev/null 2>&1; then
