@@ -12,7 +12,14 @@ use crate::ray::Ray;
 use crate::sampler::SampleStream;
 use crate::sampling::power_heuristic;
 use crate::scene::Scene;
+use crate::shape::Shape;
 use glam::DVec3;
+
+/// A shadow ray toward a point on a mesh light stops this fraction of the
+/// way there, so the triangle holding the point never counts as its own
+/// occluder (the hit distance's error is ~1e-15 relative; 1e-9 of a metre
+/// is far below any bin).
+const SHADOW_CLIP: f64 = 1.0 - 1e-9;
 
 /// What one path did, beyond its deposits.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -85,7 +92,13 @@ pub fn trace_path(
                 let eval = object.material.eval(&sp, ls.wi);
                 if eval.pdf > 0.0 && ls.normal.dot(ls.wi) < 0.0 {
                     let shadow = Ray::spawn(point, hit.hit.normal, ls.wi);
-                    if !scene.occluded(&shadow, ls.distance_m, light_index) {
+                    // A mesh light may hide its own sampled point: test it
+                    // too, stopping just short of that point.
+                    let unoccluded = match light.shape {
+                        Shape::Mesh(_) => !scene.occluded(&shadow, ls.distance_m * SHADOW_CLIP, u32::MAX),
+                        _ => !scene.occluded(&shadow, ls.distance_m, light_index),
+                    };
+                    if unoccluded {
                         let pdf_light = ls.pdf * choice.pdf;
                         let weight = power_heuristic(pdf_light, eval.pdf) / pdf_light;
                         emit(length_m + ls.distance_m * medium_ior, beta * eval.f_cos * *radiance * weight);

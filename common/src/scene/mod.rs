@@ -164,8 +164,9 @@ impl Scene {
     /// Whether anything other than object `target` lies along the ray within
     /// (0, t_max_m). The target (the light a shadow ray aims at) is skipped
     /// rather than clipped by distance: near a sphere's silhouette its hit
-    /// distance is ill-conditioned, and a convex light cannot hide its own
-    /// sampled point.
+    /// distance is ill-conditioned, and a convex or flat light cannot hide
+    /// its own sampled point. (A mesh light can: the integrator passes
+    /// `u32::MAX`, skipping nothing, and clips the distance instead.)
     #[inline]
     pub fn occluded(&self, ray: &Ray, t_max_m: f64, target: u32) -> bool {
         self.aggregate.any_hit(ray, t_max_m, target)

@@ -3,9 +3,11 @@
 use crate::mesh::{Mesh, TriangleRay};
 use crate::ray::Ray;
 use crate::sampling::{Frame, square_to_uniform_cone, uniform_cone_pdf};
-use crate::transform::Transform;
 use glam::{DVec2, DVec3};
 use std::sync::Arc;
+
+mod disk;
+pub use disk::Disk;
 
 /// The closed set of shapes. A mesh is one shape of many primitives (its
 /// triangles); every other shape is one primitive.
@@ -18,70 +20,9 @@ pub enum Shape {
     Mesh(Arc<Mesh>),
 }
 
-/// The unit disk x² + y² ≤ 1, z = 0, placed by an affine transform (so an
-/// ellipse in general). It faces the transformed +z normal.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Disk {
-    to_world: Transform,
-    center: DVec3,
-    normal: DVec3,
-    area_m2: f64,
-}
-
-impl Disk {
-    /// `None` when the transform flattens the disk.
-    pub fn new(to_world: Transform) -> Option<Disk> {
-        let area_m2 = std::f64::consts::PI * to_world.vector(DVec3::X).cross(to_world.vector(DVec3::Y)).length();
-        let normal = to_world.normal(DVec3::Z).normalize_or_zero();
-        if !(area_m2 > 0.0 && area_m2.is_finite()) || normal == DVec3::ZERO {
-            return None;
-        }
-        Some(Disk { center: to_world.point(DVec3::ZERO), to_world, normal, area_m2 })
-    }
-    pub fn normal(&self) -> DVec3 {
-        self.normal
-    }
-    pub fn center(&self) -> DVec3 {
-        self.center
-    }
-    pub fn area_m2(&self) -> f64 {
-        self.area_m2
-    }
-
-    /// Axis-aligned bounds: the centre ± the ellipse's extent along each axis.
-    pub fn bounds(&self) -> (DVec3, DVec3) {
-        let a = self.to_world.vector(DVec3::X);
-        let b = self.to_world.vector(DVec3::Y);
-        let half = (a * a + b * b).map(f64::sqrt);
-        (self.center - half, self.center + half)
-    }
-
-    #[inline]
-    pub fn hit_distance(&self, ray: &Ray, t_min_m: f64, t_max_m: f64) -> Option<f64> {
-        let denom = self.normal.dot(ray.dir);
-        if denom.abs() < 1e-14 {
-            return None;
-        }
-        let t = (self.center - ray.origin).dot(self.normal) / denom;
-        if !(t > t_min_m && t < t_max_m) {
-            return None;
-        }
-        let local = self.to_world.inverse_point(ray.at(t));
-        (local.x * local.x + local.y * local.y <= 1.0).then_some(t)
-    }
-
-    fn sample_toward(&self, reference: DVec3, u: DVec2) -> Option<ShapeSample> {
-        // Uniform on the unit disk; an affine map keeps it uniform by area.
-        let r = u.x.sqrt();
-        let phi = std::f64::consts::TAU * u.y;
-        let point = self.to_world.point(DVec3::new(r * phi.cos(), r * phi.sin(), 0.0));
-        area_sample(reference, point, self.normal, self.area_m2)
-    }
-}
-
 /// A point sampled uniformly by area as seen from `reference`: the area pdf
 /// 1/A converted to solid angle, d² / (|cos θ_light| A).
-fn area_sample(reference: DVec3, point: DVec3, normal: DVec3, area_m2: f64) -> Option<ShapeSample> {
+pub(crate) fn area_sample(reference: DVec3, point: DVec3, normal: DVec3, area_m2: f64) -> Option<ShapeSample> {
     let to = point - reference;
     let d2 = to.length_squared();
     let distance_m = d2.sqrt();
@@ -239,7 +180,7 @@ impl Shape {
         let normal = match self {
             Shape::Sphere(s) => (point - s.center) * (1.0 / s.radius),
             Shape::Quad(q) => q.normal,
-            Shape::Disk(d) => d.normal,
+            Shape::Disk(d) => d.normal(),
             Shape::Mesh(m) => {
                 let (normal, shading_normal) = m.normals_at(primitive, ray, t_m);
                 return ShapeHit { t_m, point, normal, shading_normal };
@@ -253,7 +194,7 @@ impl Shape {
         match self {
             Shape::Sphere(s) => 4.0 * std::f64::consts::PI * s.radius * s.radius,
             Shape::Quad(q) => q.area_m2,
-            Shape::Disk(d) => d.area_m2,
+            Shape::Disk(d) => d.area_m2(),
             Shape::Mesh(m) => m.area_m2(),
         }
     }
@@ -279,7 +220,7 @@ impl Shape {
         match self {
             Shape::Sphere(s) => s.pdf_toward(reference),
             Shape::Quad(q) => q.pdf_toward(wi, hit),
-            Shape::Disk(d) => area_pdf(wi, d.normal, hit.t_m, d.area_m2),
+            Shape::Disk(d) => area_pdf(wi, d.normal(), hit.t_m, d.area_m2()),
             Shape::Mesh(m) => area_pdf(wi, hit.normal, hit.t_m, m.area_m2()),
         }
     }
@@ -289,7 +230,7 @@ impl Shape {
         match self {
             Shape::Sphere(s) => ((p - s.center).length() - s.radius).max(0.0),
             Shape::Quad(q) => (p - q.corner()).dot(q.normal()).abs(),
-            Shape::Disk(d) => (p - d.center).dot(d.normal).abs(),
+            Shape::Disk(d) => (p - d.center()).dot(d.normal()).abs(),
             Shape::Mesh(m) => {
                 let (lo, hi) = m.bounds();
                 (lo - p).max(p - hi).max(DVec3::ZERO).length()
