@@ -15,11 +15,12 @@ use crate::scene::Scene;
 use crate::shape::Shape;
 use glam::DVec3;
 
-/// A shadow ray toward a point on a mesh light stops this fraction of the
-/// way there, so the triangle holding the point never counts as its own
-/// occluder (the hit distance's error is ~1e-15 relative; 1e-9 of a metre
-/// is far below any bin).
-const SHADOW_CLIP: f64 = 1.0 - 1e-9;
+/// A shadow ray toward a point on a mesh light stops this far short of it
+/// (relative to the coordinates' magnitude, like the spawn offset it must
+/// exceed: the shadow ray's origin is pushed off the surface by up to
+/// `SPAWN_OFFSET_RELATIVE` of it, toward the light), so the triangle holding
+/// the point never counts as its own occluder.
+const SHADOW_CLIP_RELATIVE: f64 = 4.0 * crate::ray::SPAWN_OFFSET_RELATIVE;
 
 /// What one path did, beyond its deposits.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -95,7 +96,10 @@ pub fn trace_path(
                     // A mesh light may hide its own sampled point: test it
                     // too, stopping just short of that point.
                     let unoccluded = match light.shape {
-                        Shape::Mesh(_) => !scene.occluded(&shadow, ls.distance_m * SHADOW_CLIP, u32::MAX),
+                        Shape::Mesh(_) => {
+                            let scale = 1.0 + point.abs().max_element().max(ls.point.abs().max_element());
+                            !scene.occluded(&shadow, ls.distance_m - SHADOW_CLIP_RELATIVE * scale, u32::MAX)
+                        }
                         _ => !scene.occluded(&shadow, ls.distance_m, light_index),
                     };
                     if unoccluded {

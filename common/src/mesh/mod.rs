@@ -222,7 +222,7 @@ impl Mesh {
         let [a, b, c] = self.corners(i as u32);
         // Uniform on the triangle (the square-root parameterisation).
         let su = ux.sqrt();
-        let (b1, b2) = (1.0 - su, u.y * su);
+        let (b1, b2) = (su * (1.0 - u.y), su * u.y);
         let point = a + (b - a) * b1 + (c - a) * b2;
         (point, (b - a).cross(c - a).normalize())
     }

@@ -1,10 +1,10 @@
 //! Brute force and next-event estimation agree on the default scene (issue 2, check 4).
 
-use crate::support::{full_frame, largest_z, settings, window_statistics};
+use crate::support::{MapAssets, closed_box, full_frame, largest_z, settings, window_statistics};
 use glam::DVec3;
 use lux_common::estimator::Estimator;
 use lux_common::render::render_unit;
-use lux_common::scene::{MaterialSpec, Scene, gilded_room_spec};
+use lux_common::scene::{MaterialSpec, Scene, gilded_room_spec, sha256_hex};
 use lux_common::settings::RenderSettingsSpec;
 
 /// Per-batch statistics of a 40×30 render of the default scene: the energy
@@ -50,4 +50,47 @@ fn brute_and_nee_agree_on_default_scene() {
     let nee_brighter = batch_statistics(&brighter.validate().expect("valid"), Estimator::Nee, 64, 4);
     let z = largest_z(&brute, &nee_brighter);
     assert!(z > 4.5, "a 10 % brighter emitter went unnoticed: largest |z| = {z:.2}");
+}
+
+/// Emitters on triangles, quads and spheres in one scene, picked by power:
+/// NEE (area sampling converted to solid angle on the mesh and quad, the
+/// cone on the sphere, MIS pdfs including the pick probability) agrees with
+/// brute force, which samples no light. The closed box of quads with a
+/// two-triangle ceiling light, a quad light on a wall and the box's sphere
+/// light; 20 × 20 at 32 batches each (brute 16 spp, NEE 4 spp); |z| < 4.5
+/// over the 12 window statistics as in the default-scene test (with 31
+/// degrees of freedom the family's false-alarm rate is ≈ 2e-3).
+#[test]
+fn brute_and_nee_agree_with_mesh_quad_and_sphere_lights() {
+    let obj = b"v 0.35 0.99 0.35\nv 0.65 0.99 0.35\nv 0.65 0.99 0.65\nv 0.35 0.99 0.65\nf 1 2 3 4\n".to_vec();
+    let mut spec = closed_box().spec().clone();
+    let extra = format!(
+        r#"[{{"shape": {{"type": "mesh", "file": "light.obj", "sha256": "{}"}}, "material": {{"type": "emitter", "radiance": [8, 7, 6]}}}},
+            {{"shape": {{"type": "quad", "corner": [0.01, 0.3, 0.3], "edge_u": [0, 0.2, 0], "edge_v": [0, 0, 0.2]}}, "material": {{"type": "emitter", "radiance": [2, 3, 4]}}}}]"#,
+        sha256_hex(&obj)
+    );
+    spec.objects.extend(serde_json::from_str::<Vec<lux_common::scene::ObjectSpec>>(&extra).expect("objects"));
+    let mut assets = MapAssets::default();
+    assets.0.insert("light.obj".into(), obj);
+    let scene = spec.validate_with(&assets).expect("valid");
+    assert_eq!(scene.lights().len(), 3);
+    let stats = |scene: &Scene, estimator, spp: u64| -> Vec<Vec<f64>> {
+        let s = settings(RenderSettingsSpec { width: 20, height: 20, spp: 32 * spp, estimator, ..Default::default() });
+        (0..32)
+            .map(|b| {
+                let curve = render_unit(scene, &s, &full_frame(&s, b * spp, spp)).expect("render").sum_over_pixels();
+                window_statistics(&curve, spp)
+            })
+            .collect()
+    };
+    let brute = stats(&scene, Estimator::Brute, 16);
+    let z = largest_z(&brute, &stats(&scene, Estimator::Nee, 4));
+    assert!(z < 4.5, "brute and NEE differ with three kinds of light: largest |z| = {z:.2}");
+    // Power: the mesh light 30 % brighter is caught (it holds a smaller share
+    // of the light than the default scene's one emitter, hence 30 %, not 10 %).
+    let mut brighter = spec.clone();
+    let mesh_light = brighter.objects.len() - 2;
+    brighter.objects[mesh_light].material = MaterialSpec::Emitter { radiance: [10.4, 9.1, 7.8] };
+    let z = largest_z(&brute, &stats(&brighter.validate_with(&assets).expect("valid"), Estimator::Nee, 4));
+    assert!(z > 4.5, "a 30 % brighter mesh light went unnoticed: largest |z| = {z:.2}");
 }
