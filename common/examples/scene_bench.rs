@@ -99,7 +99,7 @@ fn main() {
         (0..400_000u32).map(|i| camera.ray((i % 640) as f64 / 640.0, (i / 640 % 480) as f64 / 480.0)).collect();
     for _ in 0..rounds {
         let t = Instant::now();
-        let a = rays.iter().filter(|r| gilded.aggregate().closest_hit(r, f64::INFINITY).is_some()).count();
+        let a = rays.iter().filter(|r| gilded.aggregate().closest_hit_bvh(r, f64::INFINITY).is_some()).count();
         let bvh = t.elapsed().as_secs_f64();
         let t = Instant::now();
         let b = rays.iter().filter(|r| gilded.aggregate().closest_hit_linear(r, f64::INFINITY).is_some()).count();

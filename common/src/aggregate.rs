@@ -2,7 +2,10 @@
 //!
 //! A BVH over every primitive (spheres, quads, disks and each mesh
 //! triangle) answers both queries; the linear scan it replaced is kept as
-//! the test oracle ([`Aggregate::closest_hit_linear`], [`Aggregate::any_hit_linear`]).
+//! the test oracle ([`Aggregate::closest_hit_linear`], [`Aggregate::any_hit_linear`]),
+//! and answers for scenes of at most [`LINEAR_MAX_PRIMITIVES`] primitives,
+//! where it is faster (the gilded room's 8 spheres: 5.5 against 2.4 M
+//! closest hits/s on one thread, `scene_bench`).
 
 use crate::bvh::{Bvh, PrimitiveRef};
 use crate::mesh::TriangleRay;
@@ -21,11 +24,16 @@ pub struct PrimitiveHit {
     pub t_m: f64,
 }
 
+/// Scenes with at most this many primitives are scanned, not traversed.
+pub const LINEAR_MAX_PRIMITIVES: usize = 16;
+
 /// Every primitive of a scene, and the hierarchy over them.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Aggregate {
     shapes: Vec<Shape>,
     bvh: Bvh,
+    /// Few enough primitives that the scan beats the hierarchy.
+    linear: bool,
 }
 
 impl Aggregate {
@@ -41,7 +49,8 @@ impl Aggregate {
                     .map(|index| (PrimitiveRef { object: object as u32, index }, shape.primitive_bounds(index))),
             );
         }
-        Aggregate { bvh: Bvh::build(primitives), shapes }
+        let linear = primitives.len() <= LINEAR_MAX_PRIMITIVES;
+        Aggregate { bvh: Bvh::build(primitives), shapes, linear }
     }
 
     /// The hierarchy (node count and memory, for the benchmark).
@@ -53,6 +62,18 @@ impl Aggregate {
     /// tested first; only a strictly nearer one replaces it.
     #[inline]
     pub fn closest_hit(&self, ray: &Ray, t_max_m: f64) -> Option<PrimitiveHit> {
+        if self.linear { self.closest_hit_linear(ray, t_max_m) } else { self.closest_hit_bvh(ray, t_max_m) }
+    }
+
+    /// Whether any primitive but those of object `skip` lies along the ray
+    /// within (0, t_max_m); stops at the first one found.
+    #[inline]
+    pub fn any_hit(&self, ray: &Ray, t_max_m: f64, skip: u32) -> bool {
+        if self.linear { self.any_hit_linear(ray, t_max_m, skip) } else { self.any_hit_bvh(ray, t_max_m, skip) }
+    }
+
+    /// The BVH's answer, whatever the scene's size (for tests and benchmarks).
+    pub fn closest_hit_bvh(&self, ray: &Ray, t_max_m: f64) -> Option<PrimitiveHit> {
         let tri = TriangleRay::new(ray);
         self.bvh
             .traverse(ray, t_max_m, false, |p, t_max| {
@@ -61,10 +82,8 @@ impl Aggregate {
             .map(|(p, t_m)| PrimitiveHit { object: p.object, primitive: p.index, t_m })
     }
 
-    /// Whether any primitive but those of object `skip` lies along the ray
-    /// within (0, t_max_m); stops at the first one found.
-    #[inline]
-    pub fn any_hit(&self, ray: &Ray, t_max_m: f64, skip: u32) -> bool {
+    /// The BVH's any-hit answer, whatever the scene's size.
+    pub fn any_hit_bvh(&self, ray: &Ray, t_max_m: f64, skip: u32) -> bool {
         let tri = TriangleRay::new(ray);
         self.bvh
             .traverse(ray, t_max_m, true, |p, t_max| {

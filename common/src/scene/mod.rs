@@ -253,6 +253,18 @@ mod tests {
         assert_eq!(SceneSpec::parse(text).expect("valid"), Scene::gilded_room());
     }
 
+    /// Job ids hash the serialised spec: the fields added for meshes and
+    /// Mitsuba scenes are left out when unused, so the gilded room (and every
+    /// older scene) serialises as before.
+    #[test]
+    fn new_fields_are_not_written_when_unused() {
+        let json = serde_json::to_string(&gilded_room_spec()).expect("json");
+        for key in ["one_sided", "fov\"", "near_clip_m", "filter", "ext_ior", "to_world", "face_normals"] {
+            assert!(!json.contains(key), "{key} in {json}");
+        }
+        assert!(json.starts_with(r#"{"camera":{"look_from":[0.0,0.27,0.85],"look_at":[0.0,0.27,0.0],"up":[0.0,1.0,0.0],"vfov_deg":40.0},"objects":[{"name":"floor","shape":{"type":"sphere","center":[0.0,-1000.0,0.0],"radius":1000.0},"material":{"type":"lambertian","albedo":[0.82,0.76,0.62]}}"#), "{json}");
+    }
+
     #[test]
     fn shipped_example_scene_is_valid() {
         let scene = SceneSpec::parse(include_str!("../../../scenes/floor-and-light.json")).expect("valid");

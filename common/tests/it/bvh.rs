@@ -26,7 +26,7 @@ fn agree(scene: &Scene, rays: u64, lo: DVec3, hi: DVec3, min_hits: u64) -> u64 {
         let origin = if i % 4 == 0 { eye } else { lo + (hi - lo) * DVec3::new(u.x, u.y, w) };
         let ray = Ray { origin, dir: square_to_uniform_sphere(s.next_2d()) };
         let t_max = if i % 3 == 0 { f64::INFINITY } else { s.next_f64() * (hi - lo).length() };
-        let fast = aggregate.closest_hit(&ray, t_max);
+        let fast = aggregate.closest_hit_bvh(&ray, t_max);
         let slow = aggregate.closest_hit_linear(&ray, t_max);
         match (fast, slow) {
             (None, None) => {}
@@ -40,7 +40,7 @@ fn agree(scene: &Scene, rays: u64, lo: DVec3, hi: DVec3, min_hits: u64) -> u64 {
             other => panic!("ray {i}: {other:?}"),
         }
         let skip = (s.next_f64() * objects) as u32;
-        assert_eq!(aggregate.any_hit(&ray, t_max, skip), aggregate.any_hit_linear(&ray, t_max, skip), "ray {i}");
+        assert_eq!(aggregate.any_hit_bvh(&ray, t_max, skip), aggregate.any_hit_linear(&ray, t_max, skip), "ray {i}");
     }
     // Enough hits that the comparison means something (many rays are short or leave the scene).
     assert!(hits >= min_hits, "only {hits} of {rays} rays hit");
