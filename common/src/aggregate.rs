@@ -34,6 +34,8 @@ pub struct Aggregate {
     bvh: Bvh,
     /// Few enough primitives that the scan beats the hierarchy.
     linear: bool,
+    /// Whether any shape is a mesh (else no ray is prepared for triangles).
+    has_triangles: bool,
 }
 
 impl Aggregate {
@@ -50,7 +52,8 @@ impl Aggregate {
             );
         }
         let linear = primitives.len() <= LINEAR_MAX_PRIMITIVES;
-        Aggregate { bvh: Bvh::build(primitives), shapes, linear }
+        let has_triangles = shapes.iter().any(|s| matches!(s, Shape::Mesh(_)));
+        Aggregate { bvh: Bvh::build(primitives), shapes, linear, has_triangles }
     }
 
     /// The hierarchy (node count and memory, for the benchmark).
@@ -72,9 +75,14 @@ impl Aggregate {
         if self.linear { self.any_hit_linear(ray, t_max_m, skip) } else { self.any_hit_bvh(ray, t_max_m, skip) }
     }
 
+    #[inline]
+    fn triangle_ray(&self, ray: &Ray) -> TriangleRay {
+        if self.has_triangles { TriangleRay::new(ray) } else { TriangleRay::UNUSED }
+    }
+
     /// The BVH's answer, whatever the scene's size (for tests and benchmarks).
     pub fn closest_hit_bvh(&self, ray: &Ray, t_max_m: f64) -> Option<PrimitiveHit> {
-        let tri = TriangleRay::new(ray);
+        let tri = self.triangle_ray(ray);
         self.bvh
             .traverse(ray, t_max_m, false, |p, t_max| {
                 self.shapes[p.object as usize].hit_primitive(p.index, ray, &tri, 0.0, t_max)
@@ -84,7 +92,7 @@ impl Aggregate {
 
     /// The BVH's any-hit answer, whatever the scene's size.
     pub fn any_hit_bvh(&self, ray: &Ray, t_max_m: f64, skip: u32) -> bool {
-        let tri = TriangleRay::new(ray);
+        let tri = self.triangle_ray(ray);
         self.bvh
             .traverse(ray, t_max_m, true, |p, t_max| {
                 if p.object == skip {
@@ -97,7 +105,7 @@ impl Aggregate {
 
     /// [`Aggregate::closest_hit`] by a scan over every primitive: the oracle.
     pub fn closest_hit_linear(&self, ray: &Ray, t_max_m: f64) -> Option<PrimitiveHit> {
-        let tri = TriangleRay::new(ray);
+        let tri = self.triangle_ray(ray);
         let mut best = None;
         let mut t_max = t_max_m;
         for (object, shape) in self.shapes.iter().enumerate() {
@@ -113,7 +121,7 @@ impl Aggregate {
 
     /// [`Aggregate::any_hit`] by a scan over every primitive: the oracle.
     pub fn any_hit_linear(&self, ray: &Ray, t_max_m: f64, skip: u32) -> bool {
-        let tri = TriangleRay::new(ray);
+        let tri = self.triangle_ray(ray);
         self.shapes.iter().enumerate().any(|(object, shape)| {
             object as u32 != skip
                 && (0..shape.primitive_count() as u32)

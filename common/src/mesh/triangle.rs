@@ -28,6 +28,10 @@ pub struct TriangleHit {
 }
 
 impl TriangleRay {
+    /// A stand-in for scenes without triangles (never used for a test).
+    pub const UNUSED: TriangleRay =
+        TriangleRay { origin: DVec3::ZERO, kx: 0, ky: 1, kz: 2, shear_x: 0.0, shear_y: 0.0, shear_z: 0.0 };
+
     pub fn new(ray: &Ray) -> TriangleRay {
         let d = ray.dir;
         let a = d.abs();
