@@ -4,8 +4,8 @@
 //! triangle) answers both queries; the linear scan it replaced is kept as
 //! the test oracle ([`Aggregate::closest_hit_linear`], [`Aggregate::any_hit_linear`]),
 //! and answers for scenes of at most [`LINEAR_MAX_PRIMITIVES`] primitives,
-//! where it is faster (the gilded room's 8 spheres: 5.5 against 2.4 M
-//! closest hits/s on one thread, `scene_bench`).
+//! where it is faster (the gilded room's 8 spheres: 2.2–2.8× the BVH's
+//! closest hits per second on one thread, `scene_bench`).
 
 use crate::bvh::{Bvh, PrimitiveRef};
 use crate::mesh::TriangleRay;
