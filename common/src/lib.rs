@@ -10,21 +10,26 @@
 //! [`render::render_unit`] ties them together for one [`job::Unit`].
 
 pub mod aggregate;
+pub mod bvh;
 pub mod camera;
 pub mod chunk;
 pub mod estimator;
+pub mod filter;
 pub mod histogram;
 pub mod integrator;
 pub mod job;
 pub mod material;
+pub mod mesh;
 pub mod pulse;
 pub mod ray;
 pub mod render;
 pub mod sampler;
 pub mod sampling;
 pub mod scene;
+pub mod scene_file;
 pub mod settings;
 pub mod shape;
+pub mod transform;
 
 /// Speed of light in vacuum, metres per second (exact, by definition of the metre).
 pub const SPEED_OF_LIGHT_M_PER_S: f64 = 299_792_458.0;

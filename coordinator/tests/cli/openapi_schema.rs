@@ -287,7 +287,15 @@ fn tagged<'a>(doc: &'a Value, one_of: &'a Value, tag: &str) -> &'a Value {
 fn scene_schema_lists_every_field() {
     let doc = doc();
     let spec = SceneSpec {
-        camera: CameraSpec { look_from: [0.0, 0.0, 1.0], look_at: [0.0; 3], up: [0.0, 1.0, 0.0], vfov_deg: 40.0 },
+        camera: CameraSpec {
+            look_from: [0.0, 0.0, 1.0],
+            look_at: [0.0; 3],
+            up: [0.0, 1.0, 0.0],
+            vfov_deg: Some(40.0),
+            fov: None,
+            near_clip_m: None,
+            filter: Default::default(),
+        },
         objects: vec![],
     };
     let scene = resolve(&doc, property(schema(&doc, "JobSpec"), "scene"));
@@ -301,9 +309,9 @@ fn scene_schema_lists_every_field() {
         ShapeSpec::Quad { corner: [0.0; 3], edge_u: [1.0, 0.0, 0.0], edge_v: [0.0, 1.0, 0.0] },
     ];
     let materials = [
-        MaterialSpec::Lambertian { albedo: [0.5; 3] },
-        MaterialSpec::Metal { albedo: [0.5; 3], fuzz: 0.0 },
-        MaterialSpec::Dielectric { ior: 1.5 },
+        MaterialSpec::Lambertian { albedo: [0.5; 3], one_sided: false },
+        MaterialSpec::Metal { albedo: [0.5; 3], fuzz: 0.0, one_sided: false },
+        MaterialSpec::Dielectric { ior: 1.5, ext_ior: None },
         MaterialSpec::Emitter { radiance: [1.0; 3] },
     ];
     for (key, variants) in [
