@@ -153,6 +153,26 @@ impl Client {
         self.post_json(&format!("/v1/leases/{lease_id}/heartbeat"), &serde_json::json!({}))?.json()
     }
 
+    /// `PUT /v1/assets/{sha256}`: a mesh file the coordinator keeps by hash.
+    pub fn put_asset(&self, sha256: &str, bytes: &[u8]) -> Result<(), ClientError> {
+        let answer = self.put_bytes(&format!("/v1/assets/{sha256}"), bytes)?;
+        if answer.is_success() {
+            Ok(())
+        } else {
+            Err(ClientError::Status { status: answer.status, message: error_text(&answer) })
+        }
+    }
+
+    /// `GET /v1/assets/{sha256}`: a mesh file's bytes (not yet verified).
+    pub fn asset(&self, sha256: &str) -> Result<Vec<u8>, ClientError> {
+        let answer = self.get(&format!("/v1/assets/{sha256}"))?;
+        if answer.status == 200 {
+            Ok(answer.body)
+        } else {
+            Err(ClientError::Status { status: answer.status, message: error_text(&answer) })
+        }
+    }
+
     /// `GET /healthz`: Ok when the coordinator answers 200.
     pub fn health(&self) -> Result<(), ClientError> {
         let answer = self.get("/healthz")?;

@@ -133,3 +133,12 @@ pub struct OutputList {
     /// Paths relative to the job's output directory, `/`-separated, sorted.
     pub files: Vec<String>,
 }
+
+/// `PUT /v1/assets/{sha256}` answer.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct AssetStored {
+    pub sha256: String,
+    pub bytes: u64,
+    /// False when the coordinator already had it (nothing was written).
+    pub created: bool,
+}

@@ -2,7 +2,7 @@
 
 pub use lux_common::job::{JobError, JobSpec};
 use lux_common::job::{PlanShape, Unit, ValidJob};
-use lux_common::scene::Scene;
+use lux_common::scene::{AssetResolver, NoAssets, Scene};
 use lux_common::settings::RenderSettings;
 use sha2::{Digest, Sha256};
 
@@ -19,10 +19,15 @@ pub struct Job {
 }
 
 impl Job {
+    /// A job whose scene has no mesh files (a mesh is refused, naming its file).
     pub fn new(spec: &JobSpec) -> Result<Job, JobError> {
-        let valid = spec.validate()?;
-        let canonical = serde_json::to_vec(spec).expect("a job spec always serialises");
-        let id = Sha256::digest(&canonical).iter().take(8).map(|b| format!("{b:02x}")).collect();
+        Job::with_assets(spec, &NoAssets)
+    }
+
+    /// A job whose mesh files are read through `assets`.
+    pub fn with_assets(spec: &JobSpec, assets: &dyn AssetResolver) -> Result<Job, JobError> {
+        let valid = spec.validate_with(assets)?;
+        let id = Job::id_of(spec);
         Ok(Job {
             id,
             spec: spec.clone(),
@@ -31,6 +36,13 @@ impl Job {
             plan: valid.plan,
             valid,
         })
+    }
+
+    /// The id a spec has: a hash of its canonical JSON, which names mesh
+    /// files by their hashes, so the id covers the meshes' bytes too.
+    pub fn id_of(spec: &JobSpec) -> String {
+        let canonical = serde_json::to_vec(spec).expect("a job spec always serialises");
+        Sha256::digest(&canonical).iter().take(8).map(|b| format!("{b:02x}")).collect()
     }
 
     pub fn units(&self) -> Vec<Unit> {

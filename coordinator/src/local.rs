@@ -10,6 +10,7 @@ use lux_common::chunk::encode_chunk;
 use lux_common::histogram::TileHistogram;
 use lux_common::job::Unit;
 use lux_common::render::render_unit;
+use lux_common::scene::AssetResolver;
 use serde::Serialize;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -40,9 +41,17 @@ pub struct LocalSummary {
 }
 
 /// Renders `spec` into `options.out`, resuming whatever the store already holds.
-pub fn render_local(spec: &JobSpec, options: &LocalOptions) -> anyhow::Result<LocalSummary> {
+pub fn render_local(
+    spec: &JobSpec,
+    assets: &dyn AssetResolver,
+    options: &LocalOptions,
+) -> anyhow::Result<LocalSummary> {
     let store =
         Store::open(&options.data).with_context(|| format!("opening the store at {}", options.data.display()))?;
+    // The store keeps its own copy of each mesh, by hash, as a coordinator does.
+    for mesh in spec.scene.mesh_refs() {
+        store.assets().put(&assets.mesh_bytes(mesh)?)?;
+    }
     let registry = Registry::open(store).context("loading the store's jobs")?;
     let coordinator =
         Coordinator::new(registry, CoordinatorConfig { exr_precision: options.precision, ..Default::default() });

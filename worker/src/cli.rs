@@ -21,6 +21,9 @@ pub struct WorkerArgs {
     /// Longest pause between polls, seconds.
     #[arg(long = "max-backoff-s", env = "LUX_MAX_BACKOFF_S", default_value_t = crate::DEFAULT_MAX_BACKOFF.as_secs_f64())]
     pub max_backoff_s: f64,
+    /// Where fetched mesh files are cached, by hash (default: the system's temporary directory, lux-assets).
+    #[arg(long = "asset-cache", env = "LUX_ASSET_CACHE")]
+    pub asset_cache: Option<std::path::PathBuf>,
 }
 
 /// Starts the thread pool and signal handlers, then runs until SIGTERM/SIGINT.
@@ -35,6 +38,7 @@ pub fn run_worker(args: &WorkerArgs) -> anyhow::Result<()> {
         token: args.connect.token()?,
         name: args.name.clone().unwrap_or_else(default_name),
         max_backoff: Duration::from_secs_f64(args.max_backoff_s.clamp(0.01, 60.0)),
+        asset_cache: args.asset_cache.clone().unwrap_or_else(|| std::env::temp_dir().join("lux-assets")),
     };
     let stats = run(&config, &stop)?;
     tracing::info!(

@@ -16,8 +16,12 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
+mod assets;
 pub mod cli;
+
+use assets::CoordinatorAssets;
 use lux_api::{Client, error_text};
+use std::path::PathBuf;
 
 #[derive(Debug, Clone)]
 pub struct WorkerConfig {
@@ -28,6 +32,8 @@ pub struct WorkerConfig {
     pub name: String,
     /// Longest wait between polls when there is no work or the coordinator is unreachable.
     pub max_backoff: Duration,
+    /// Where fetched mesh files are kept, by hash.
+    pub asset_cache: PathBuf,
 }
 
 /// The longest pause between polls when there is no work, by default.
@@ -104,8 +110,17 @@ pub fn run(config: &WorkerConfig, stop: &AtomicBool) -> anyhow::Result<WorkerSta
                     continue;
                 }
                 let spec: JobSpec = serde_json::from_slice(&a.body).context("job spec")?;
-                let valid =
-                    Arc::new(spec.validate().map_err(|e| anyhow::anyhow!("coordinator sent an invalid job: {e}"))?);
+                let assets = CoordinatorAssets { client: &client, cache: config.asset_cache.clone() };
+                let valid = match spec.validate_with(&assets) {
+                    Ok(valid) => Arc::new(valid),
+                    Err(e) => {
+                        // A mesh that cannot be fetched now may be fetchable
+                        // later; the lease expires and the unit goes elsewhere.
+                        tracing::warn!(error = %e, "cannot prepare this job; skipping the lease");
+                        nap(config.max_backoff, stop);
+                        continue;
+                    }
+                };
                 jobs.insert(grant.job_id.clone(), valid.clone());
                 valid
             }

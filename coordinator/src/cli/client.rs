@@ -5,9 +5,18 @@ use lux_api::ConnectArgs;
 use lux_api::wire::Phase;
 use std::path::Path;
 
-pub fn submit(job: &JobArgs, connect: &ConnectArgs) -> anyhow::Result<()> {
-    let spec = job.to_spec()?;
-    let status = connect.client()?.submit(&spec).map_err(|e| anyhow::anyhow!("submitting the job: {e}"))?;
+pub fn submit(job: &JobArgs, given: &clap::ArgMatches, connect: &ConnectArgs) -> anyhow::Result<()> {
+    let prepared = job.prepare(given)?;
+    let client = connect.client()?;
+    // Mesh files go first, each once, by hash: the job names them by hash.
+    let mut sent = std::collections::BTreeSet::new();
+    for mesh in prepared.spec.scene.mesh_refs() {
+        if sent.insert(mesh.sha256.clone()) {
+            let bytes = prepared.resolver().mesh_bytes(mesh)?;
+            client.put_asset(&mesh.sha256, &bytes).map_err(|e| anyhow::anyhow!("uploading {}: {e}", mesh.file))?;
+        }
+    }
+    let status = client.submit(&prepared.spec).map_err(|e| anyhow::anyhow!("submitting the job: {e}"))?;
     println!("{}", status.id);
     Ok(())
 }

@@ -4,12 +4,15 @@
 //! JSON API and the library agree.
 
 use anyhow::Context;
-use clap::Args;
+use clap::parser::ValueSource;
+use clap::{ArgMatches, Args};
 use lux_common::estimator::Estimator;
 use lux_common::job::JobSpec;
 use lux_common::sampler::Sampler;
-use lux_common::scene::{SceneSpec, gilded_room_spec};
+use lux_common::scene::{AssetResolver, FsAssets, NoAssets, gilded_room_spec};
+use lux_common::scene_file;
 use lux_common::settings::{PulseShape, RenderSettingsSpec};
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 fn settings() -> RenderSettingsSpec {
@@ -23,9 +26,14 @@ fn job() -> JobSpec {
 /// What to render. Every flag can also be set by the environment variable named in brackets.
 #[derive(Debug, Clone, Args)]
 pub struct JobArgs {
-    /// Scene file (JSON); the built-in gilded room when absent.
+    /// Scene file: our JSON, or a Mitsuba 3 XML scene (its film, sampler and
+    /// integrator settings are the defaults; flags given here override them).
+    /// The built-in gilded room when absent.
     #[arg(long, env = "LUX_SCENE")]
     pub scene: Option<PathBuf>,
+    /// A Mitsuba scene parameter, `name=value`, overriding its `<default>` (repeatable).
+    #[arg(short = 'D', long = "define", value_name = "NAME=VALUE", value_parser = parse_define)]
+    pub define: Vec<(String, String)>,
     /// Image width, pixels.
     #[arg(long, env = "LUX_WIDTH", default_value_t = settings().width)]
     pub width: u32,
@@ -149,35 +157,66 @@ impl From<SamplerArg> for Sampler {
     }
 }
 
+fn parse_define(text: &str) -> Result<(String, String), String> {
+    match text.split_once('=') {
+        Some((name, value)) if !name.is_empty() => Ok((name.to_string(), value.to_string())),
+        _ => Err(format!("{text:?} is not NAME=VALUE")),
+    }
+}
+
+/// A job ready to submit or render: its spec and where its mesh files are read from.
+#[derive(Debug)]
+pub struct PreparedJob {
+    pub spec: JobSpec,
+    /// The scene file's folder (mesh paths are relative to it); none for the built-in scene.
+    pub assets: Option<FsAssets>,
+}
+
+impl PreparedJob {
+    /// Reads mesh files from the scene's folder, verified by hash.
+    pub fn resolver(&self) -> &dyn AssetResolver {
+        match &self.assets {
+            Some(fs) => fs,
+            None => &NoAssets,
+        }
+    }
+}
+
 impl JobArgs {
-    /// The validated job these flags describe.
-    pub fn to_spec(&self) -> anyhow::Result<JobSpec> {
-        let scene = match &self.scene {
+    /// The validated job these flags describe. A flag the user gave (on the
+    /// command line or in its environment variable) wins over the scene
+    /// file's settings, which win over the built-in defaults; `matches` tells
+    /// which flags were given.
+    pub fn prepare(&self, matches: &ArgMatches) -> anyhow::Result<PreparedJob> {
+        let given =
+            |id: &str| matches!(matches.value_source(id), Some(ValueSource::CommandLine | ValueSource::EnvVariable));
+        let (scene, mut settings, assets) = match &self.scene {
             Some(path) => {
-                let text =
-                    std::fs::read_to_string(path).with_context(|| format!("reading scene {}", path.display()))?;
-                let scene = SceneSpec::parse(&text).with_context(|| format!("scene {}", path.display()))?;
-                scene.spec().clone()
+                let defines: BTreeMap<String, String> = self.define.iter().cloned().collect();
+                let loaded = scene_file::load(path, &defines).with_context(|| format!("scene {}", path.display()))?;
+                for warning in &loaded.warnings {
+                    eprintln!("warning: {warning}");
+                }
+                let settings = loaded.defaults.apply_to(&RenderSettingsSpec::default());
+                let assets = loaded.assets();
+                (loaded.scene, settings, Some(assets))
             }
-            None => gilded_room_spec(),
+            None => (gilded_room_spec(), RenderSettingsSpec::default(), None),
         };
-        let settings = RenderSettingsSpec {
-            width: self.width,
-            height: self.height,
-            spp: self.spp,
-            bins: self.bins,
-            dt_ps: self.dt_ps,
-            t0_ps: self.t0_ps,
-            sigma_ps: self.sigma_ps,
-            pulse: self.pulse.into(),
-            estimator: self.estimator.into(),
-            max_depth: self.max_depth,
-            seed: self.seed,
-            auto_window: self.auto_window,
-            sampler: self.sampler.into(),
-        };
+        macro_rules! flag {
+            ($($field:ident $(=> $convert:expr)?),*) => {$(
+                if given(stringify!($field)) {
+                    settings.$field = flag!(@value self.$field $(, $convert)?);
+                }
+            )*};
+            (@value $v:expr) => { $v };
+            (@value $v:expr, $convert:expr) => { $convert($v) };
+        }
+        flag!(width, height, spp, bins, dt_ps, t0_ps, sigma_ps, max_depth, seed, auto_window);
+        flag!(pulse => PulseShape::from, estimator => Estimator::from, sampler => Sampler::from);
         let spec = JobSpec { scene, settings, tile: self.tile, batch_spp: self.batch_spp };
-        spec.validate().map_err(|e| anyhow::anyhow!("invalid job: {e}"))?;
-        Ok(spec)
+        let prepared = PreparedJob { spec, assets };
+        prepared.spec.validate_with(prepared.resolver()).map_err(|e| anyhow::anyhow!("invalid job: {e}"))?;
+        Ok(prepared)
     }
 }

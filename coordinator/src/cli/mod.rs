@@ -11,7 +11,7 @@ pub mod job_args;
 pub mod render;
 pub mod serve;
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 use lux_api::ConnectArgs;
 use lux_worker::cli::{WorkerArgs, run_worker};
 use std::path::PathBuf;
@@ -100,12 +100,15 @@ pub fn main() -> anyhow::Result<()> {
         // Colour only for a person at a terminal: container logs and files get plain text.
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
-    let cli = Cli::parse();
+    let matches = Cli::command().get_matches();
+    let cli = Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
+    // Which flags the user gave, for the subcommand that runs (`lux` alone is `lux render`).
+    let given = matches.subcommand().map_or(&matches, |(_, m)| m);
     match cli.command {
-        Some(Command::Render(args)) => render::render(&args),
-        None => render::render(&cli.render),
+        Some(Command::Render(args)) => render::render(&args, given),
+        None => render::render(&cli.render, given),
         Some(Command::Serve(args)) => serve::serve(&args),
-        Some(Command::Submit { job, client }) => client::submit(&job, &client),
+        Some(Command::Submit { job, client }) => client::submit(&job, given, &client),
         Some(Command::Status { job, client }) => client::status(&job, &client),
         Some(Command::Wait { job, client, timeout_s }) => client::wait(&job, &client, timeout_s),
         Some(Command::Fetch { job, client, out }) => client::fetch(&job, &client, &out),

@@ -39,9 +39,10 @@ pub(super) fn thread_pool(threads: Option<usize>) -> anyhow::Result<()> {
     Ok(())
 }
 
-pub fn render(args: &RenderArgs) -> anyhow::Result<()> {
+pub fn render(args: &RenderArgs, given: &clap::ArgMatches) -> anyhow::Result<()> {
     thread_pool(args.threads)?;
-    let spec = args.job.to_spec()?;
+    let prepared = args.job.prepare(given)?;
+    let spec = &prepared.spec;
     let options = LocalOptions {
         out: args.out.clone(),
         data: args.data.clone().unwrap_or_else(|| args.out.join(".lux-store")),
@@ -62,7 +63,7 @@ pub fn render(args: &RenderArgs) -> anyhow::Result<()> {
         s.sigma_ps,
         options.out.display()
     );
-    let summary = render_local(&spec, &options)?;
+    let summary = render_local(spec, prepared.resolver(), &options)?;
     let total = summary.render_seconds + summary.finalize_seconds;
     eprintln!(
         "job {} done in {total:.1} s (tracing {:.1} s, finalising {:.1} s)",

@@ -5,6 +5,7 @@
 //! handlers live in a file of their own and stay a few lines, calling the
 //! coordinator's operations.
 
+mod assets;
 mod body;
 pub mod error;
 mod jobs;

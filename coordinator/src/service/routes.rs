@@ -1,6 +1,6 @@
 //! The route table (auth by construction: every route but `/healthz` sits behind the token), body limits and the OpenAPI document.
 
-use super::{AppState, ServerConfig, jobs, leases, metrics, outputs, uploads};
+use super::{AppState, ServerConfig, assets, jobs, leases, metrics, outputs, uploads};
 use crate::service::error::ApiError;
 use axum::Router;
 use axum::extract::{DefaultBodyLimit, Request, State};
@@ -63,6 +63,8 @@ fn routes() -> Vec<Route> {
         at(Method::GET, "/v1/jobs/{id}/outputs", outputs::list),
         at(Method::GET, "/v1/jobs/{id}/outputs/{*path}", outputs::get),
         at(Method::PUT, "/v1/jobs/{id}/units/{unit}", uploads::upload),
+        at(Method::PUT, "/v1/assets/{sha256}", assets::put),
+        at(Method::GET, "/v1/assets/{sha256}", assets::get),
         at(Method::POST, "/v1/leases", leases::acquire),
         at(Method::POST, "/v1/leases/{lease}/heartbeat", leases::heartbeat),
     ]

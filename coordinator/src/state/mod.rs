@@ -16,9 +16,13 @@ pub use registry::Registry;
 
 use crate::finalize::{ExrPrecision, preview_png};
 use crate::job::JobSpec;
-use crate::store::{Ingest, StoreError};
+use crate::store::{Ingest, StoreError, is_hash};
 use leases::LeaseTable;
-use lux_api::wire::{HeartbeatReply, JobStatus, LeaseGrant, MAX_WORKER_NAME_CHARS, OutputList, Phase, UploadStatus};
+use lux_api::wire::{
+    AssetStored, HeartbeatReply, JobStatus, LeaseGrant, MAX_WORKER_NAME_CHARS, OutputList, Phase, UploadStatus,
+};
+use lux_common::mesh::{MeshData, MeshFormat};
+use lux_common::scene::sha256_hex;
 use std::path::PathBuf;
 use std::sync::atomic::Ordering;
 use std::sync::{Arc, Mutex};
@@ -281,6 +285,32 @@ impl Coordinator {
     pub fn outputs(&self, id: &str) -> Result<OutputList, OpError> {
         let root = self.output_dir(id)?;
         Ok(OutputList { files: crate::store::list_regular_files(&root) })
+    }
+
+    /// Keeps a mesh file by its hash, which must be `sha256`. The bytes must
+    /// read as an OBJ or a PLY mesh (indices in range, finite vertices), so a
+    /// truncated or hostile file is refused and nothing is stored. Blocks.
+    pub fn put_asset(&self, sha256: &str, bytes: &[u8]) -> Result<AssetStored, OpError> {
+        if !is_hash(sha256) {
+            return Err(OpError::NotFound(format!("{sha256:?} is not a SHA-256 (64 lowercase hex digits)")));
+        }
+        let actual = sha256_hex(bytes);
+        if actual != sha256 {
+            return Err(OpError::Unprocessable(format!("the body's SHA-256 is {actual}, the path names {sha256}")));
+        }
+        let obj = MeshData::read(MeshFormat::Obj, bytes);
+        let ply = MeshData::read(MeshFormat::Ply, bytes);
+        if let (Err(obj), Err(ply)) = (&obj, &ply) {
+            return Err(OpError::Unprocessable(format!("not a readable mesh: as OBJ, {obj}; as PLY, {ply}")));
+        }
+        let (sha256, created) = self.registry.store().assets().put(bytes)?;
+        tracing::info!(%sha256, bytes = bytes.len(), created, "mesh asset stored");
+        Ok(AssetStored { sha256, bytes: bytes.len() as u64, created })
+    }
+
+    /// A stored mesh file's bytes. Blocks.
+    pub fn asset(&self, sha256: &str) -> Result<Vec<u8>, OpError> {
+        self.registry.store().assets().get(sha256).ok_or_else(|| OpError::NotFound(format!("no asset {sha256}")))
     }
 
     /// A snapshot of the gauges `/metrics` shows.

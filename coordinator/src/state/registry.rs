@@ -29,7 +29,7 @@ impl Registry {
 
     /// Creates a job, or returns the existing one with the same spec (`false`).
     pub fn create(&self, spec: &JobSpec) -> Result<(Arc<JobEntry>, bool), StoreError> {
-        let id = crate::job::Job::new(spec)?.id;
+        let id = crate::job::Job::id_of(spec);
         if let Some(existing) = self.get(&id) {
             return Ok((existing, false));
         }
@@ -41,6 +41,11 @@ impl Registry {
         let entry = Arc::new(JobEntry::new(self.store.create_job_queued(spec, seq)?));
         self.jobs.write().expect("lock").push(entry.clone());
         Ok((entry, true))
+    }
+
+    /// The data directory the jobs live in.
+    pub fn store(&self) -> &Store {
+        &self.store
     }
 
     pub fn get(&self, id: &str) -> Option<Arc<JobEntry>> {

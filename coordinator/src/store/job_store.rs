@@ -67,7 +67,9 @@ impl JobStore {
         let text = fs::read(&record_path).map_err(io(&record_path))?;
         let record: JobRecord = serde_json::from_slice(&text)
             .map_err(|e| StoreError::Record { path: record_path.clone(), reason: e.to_string() })?;
-        let job = Job::new(&record.spec)
+        // DATA/jobs/<id>/ → DATA: the job's meshes are in the store's assets.
+        let root = dir.parent().and_then(Path::parent).unwrap_or(&dir);
+        let job = Job::with_assets(&record.spec, &super::StoreAssets::of_root(root))
             .map_err(|e| StoreError::Record { path: record_path.clone(), reason: e.to_string() })?;
         let units = job.units();
         let tiles = job.tile_count() as usize;

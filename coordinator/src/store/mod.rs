@@ -14,10 +14,12 @@
 //! between shards; on open, a job's progress is rebuilt from those lists.
 
 mod accumulator;
+mod assets;
 mod files;
 mod job_store;
 
 pub use accumulator::{Accumulator, AccumulatorError, AccumulatorHeader};
+pub use assets::{StoreAssets, is_hash};
 pub use files::{atomic_write, is_disk_full, list_regular_files, replace_file};
 pub use job_store::{Ingest, JobStore};
 
@@ -110,6 +112,11 @@ impl Store {
         Ok(Store { root, shard_budget_bytes })
     }
 
+    /// The data directory's mesh files, by hash.
+    pub fn assets(&self) -> StoreAssets {
+        StoreAssets::of_root(&self.root)
+    }
+
     fn job_dir(&self, id: &str) -> PathBuf {
         self.root.join("jobs").join(id)
     }
@@ -121,7 +128,7 @@ impl Store {
 
     /// As [`Store::create_job`], recording the job's place in the queue.
     pub fn create_job_queued(&self, spec: &JobSpec, queue_seq: u64) -> Result<JobStore, StoreError> {
-        let job = Job::new(spec)?;
+        let job = Job::with_assets(spec, &self.assets())?;
         let dir = self.job_dir(&job.id);
         let record_path = dir.join("job.json");
         if !record_path.exists() {

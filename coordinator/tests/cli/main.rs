@@ -1,5 +1,6 @@
 //! End-to-end tests of the `lux` binary: real processes, real files, real signals.
 
+mod assets;
 mod cluster;
 mod deploy;
 mod faults;
