@@ -1,8 +1,14 @@
-//! Camera paths per second for the default scene at 640 × 480 × 200 bins:
-//! `cargo run --release -p lux-common --example paths_per_second -- [brute|nee] [SPP] [REPEATS] [sobol|independent]`.
+//! Camera paths per second for the default scene (640 × 480 × 200 bins unless told):
+//! `cargo run --release -p lux-common --example paths_per_second -- [brute|nee] [SPP] [REPEATS] [sobol|independent] [WIDTH HEIGHT] [encode]`.
 //! Prints one line per repeat and the median, for comparison with the original toy.
+//! Each repeat times tracing (`render_unit` over all 64 × 64 tiles, one unit
+//! per tile) and, separately, the allocation and zeroing of the tiles'
+//! histograms; with `encode` also the chunk encoding a local render does
+//! after each unit, so the fixed per-render costs can be told from per-path ones.
 
+use lux_common::chunk::{ChunkInfo, encode_chunk};
 use lux_common::estimator::Estimator;
+use lux_common::histogram::TileHistogram;
 use lux_common::job::{PlanShape, plan_units};
 use lux_common::render::render_unit;
 use lux_common::sampler::Sampler;
@@ -22,23 +28,47 @@ fn main() {
         Some("independent") => Sampler::Independent,
         _ => Sampler::Sobol,
     };
-    let settings =
-        RenderSettingsSpec { spp, estimator, sampler, ..Default::default() }.validate().expect("valid settings");
+    let width: u32 = args.get(5).and_then(|s| s.parse().ok()).unwrap_or(640);
+    let height: u32 = args.get(6).and_then(|s| s.parse().ok()).unwrap_or(480);
+    let encode = args.iter().any(|a| a == "encode");
+    let settings = RenderSettingsSpec { width, height, spp, estimator, sampler, ..Default::default() }
+        .validate()
+        .expect("valid settings");
     let scene = Scene::gilded_room();
-    let units = plan_units(640, 480, spp, PlanShape { tile_size: 64, batch_spp: spp });
-    let paths = 640.0 * 480.0 * spp as f64;
+    let units = plan_units(width, height, spp, PlanShape { tile_size: 64, batch_spp: spp });
+    let paths = width as f64 * height as f64 * spp as f64;
     let mut rates = Vec::new();
     for run in 0..repeats {
         let start = Instant::now();
+        for unit in &units {
+            std::hint::black_box(TileHistogram::new(unit.tile, settings.bins().count()));
+        }
+        let alloc_s = start.elapsed().as_secs_f64();
+        let (mut trace_s, mut encode_s) = (0.0, 0.0);
         let mut dropped = 0;
         for unit in &units {
-            dropped += render_unit(&scene, &settings, unit).expect("render").dropped;
+            let traced = Instant::now();
+            let hist = render_unit(&scene, &settings, unit).expect("render");
+            trace_s += traced.elapsed().as_secs_f64();
+            dropped += hist.dropped;
+            if encode {
+                let encoded = Instant::now();
+                let info = ChunkInfo {
+                    job_id: "bench".into(),
+                    unit: *unit,
+                    frame_width: width,
+                    frame_height: height,
+                    bins: settings.bins().count(),
+                };
+                std::hint::black_box(encode_chunk(&hist, &info, 50).expect("encode"));
+                encode_s += encoded.elapsed().as_secs_f64();
+            }
         }
-        let secs = start.elapsed().as_secs_f64();
-        rates.push(paths / secs);
+        rates.push(paths / trace_s);
         println!(
-            "run {run}: {estimator:?} {sampler:?} {spp} spp: {secs:.2} s, {:.3} M paths/s ({dropped} dropped)",
-            paths / secs / 1e6
+            "run {run}: {estimator:?} {sampler:?} {width}x{height} {spp} spp: trace {trace_s:.3} s, {:.3} M paths/s \
+             ({dropped} dropped); histogram allocation {alloc_s:.3} s; chunk encoding {encode_s:.3} s",
+            paths / trace_s / 1e6
         );
     }
     rates.sort_by(f64::total_cmp);
