@@ -18,6 +18,7 @@ pub mod integrator;
 pub mod job;
 pub mod material;
 pub mod pulse;
+pub mod pulse_kernel;
 pub mod ray;
 pub mod render;
 pub mod sampler;

@@ -5,6 +5,7 @@ use crate::histogram::TileHistogram;
 use crate::integrator::trace_path;
 use crate::job::{TileRect, Unit};
 use crate::pulse::arrival_s;
+use crate::pulse_kernel::DepositKernel;
 use crate::sampler::SampleStream;
 use crate::scene::Scene;
 use crate::settings::RenderSettings;
@@ -48,6 +49,8 @@ pub fn render_unit(scene: &Scene, settings: &RenderSettings, unit: &Unit) -> Res
     let tile = unit.tile;
     let camera = scene.camera(settings.width() as f64 / settings.height() as f64);
     let mut hist = TileHistogram::new(tile, settings.bins().count());
+    // Built once per unit: a few hundred erfc calls.
+    let kernel = DepositKernel::new(*settings.pulse(), *settings.bins());
     let row_len = tile.width as usize * hist.pixel_stride();
     let stride = hist.pixel_stride();
     let dropped: u64 = hist
@@ -64,14 +67,7 @@ pub fn render_unit(scene: &Scene, settings: &RenderSettings, unit: &Unit) -> Res
                     unit,
                     tile.x0 + col as u32,
                     tile.y0 + row as u32,
-                    |length_m, radiance| {
-                        settings.pulse().spread(settings.bins(), arrival_s(length_m), |k, w| {
-                            let v = &mut px[k as usize * 3..k as usize * 3 + 3];
-                            v[0] += radiance.x * w;
-                            v[1] += radiance.y * w;
-                            v[2] += radiance.z * w;
-                        });
-                    },
+                    |length_m, radiance| kernel.deposit(arrival_s(length_m), radiance, px),
                 );
             }
             dropped
