@@ -81,7 +81,7 @@ impl DepositKernel {
     /// for the table); what [`DepositKernel::deposit`] adds, for tests.
     pub fn weights(&self, arrival_s: f64, mut out: impl FnMut(u32, f64)) {
         match self {
-            DepositKernel::Table(table) => table.for_each_weight(arrival_s, |k, w| out(k, w)),
+            DepositKernel::Table(table) => table.for_each_weight(arrival_s, &mut out),
             DepositKernel::Direct { pulse, bins } => pulse.spread(bins, arrival_s, out),
         }
     }
