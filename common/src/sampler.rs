@@ -69,8 +69,9 @@ pub struct SampleStream {
     key: u64,
     /// Draws made so far (a 2D or 3D draw counts as one for Sobol, as two or three for independent).
     dimension: u64,
-    /// Sobol: the sample's index inside its 2^32-sample block.
-    sobol_index: Option<u32>,
+    /// Sobol: the sample's index inside its 2^32-sample block, bit-reversed
+    /// (the form the index shuffle takes; reversed once here, not per draw).
+    sobol_index_reversed: Option<u32>,
 }
 
 impl SampleStream {
@@ -79,7 +80,7 @@ impl SampleStream {
         // Each input goes through the mixer before the next is folded in, so
         // structured inputs (consecutive pixels and samples) give unrelated keys.
         let key = mix64(mix64(mix64(seed ^ 0x6c75_7841_7572_756d) ^ pixel_index) ^ sample_index);
-        SampleStream { key, dimension: 0, sobol_index: None }
+        SampleStream { key, dimension: 0, sobol_index_reversed: None }
     }
 
     /// The stream of `sampler` for (seed, pixel, sample).
@@ -91,7 +92,7 @@ impl SampleStream {
                 // its own scramble (samples beyond 2^32 per pixel stay unbiased).
                 let block = sample_index >> 32;
                 let key = mix64(mix64(mix64(seed ^ 0x736f_626f_6c5f_6c75) ^ pixel_index) ^ block);
-                SampleStream { key, dimension: 0, sobol_index: Some(sample_index as u32) }
+                SampleStream { key, dimension: 0, sobol_index_reversed: Some((sample_index as u32).reverse_bits()) }
             }
         }
     }
@@ -99,7 +100,7 @@ impl SampleStream {
     /// Uniform in [0, 1), 53 bits.
     #[inline]
     pub fn next_f64(&mut self) -> f64 {
-        match self.sobol_index {
+        match self.sobol_index_reversed {
             None => self.next_independent(),
             Some(index) => {
                 let [x, _, _] = self.next_sobol::<1>(index);
@@ -110,7 +111,7 @@ impl SampleStream {
 
     #[inline]
     pub fn next_2d(&mut self) -> DVec2 {
-        match self.sobol_index {
+        match self.sobol_index_reversed {
             None => DVec2::new(self.next_independent(), self.next_independent()),
             Some(index) => {
                 let [x, y, _] = self.next_sobol::<2>(index);
@@ -121,7 +122,7 @@ impl SampleStream {
 
     #[inline]
     pub fn next_3d(&mut self) -> DVec3 {
-        match self.sobol_index {
+        match self.sobol_index_reversed {
             None => DVec3::new(self.next_independent(), self.next_independent(), self.next_independent()),
             Some(index) => {
                 let [x, y, z] = self.next_sobol::<3>(index);
@@ -138,24 +139,31 @@ impl SampleStream {
     }
 
     /// The first `N` (≤ 3) coordinates of the shuffled, scrambled Sobol point
-    /// for this draw. The top 32 bits of each coordinate are the scrambled
-    /// Sobol value; the 21 bits below it are hashed, so values fill [0, 1)
-    /// without changing which stratum they are in.
+    /// for this draw. Each coordinate is its 32-bit scrambled Sobol value
+    /// plus half of 2^−32: the centre of the value's interval, so values lie
+    /// in (0, 1) and every stratum of the sequence is kept.
+    ///
+    /// The scramble is applied as reverse(LK(reverse(x))), and the work is
+    /// arranged so each reversal is paid once: the index arrives reversed,
+    /// coordinate 0 of a point is its reversed index, and the tables of
+    /// coordinates 1 and 2 hold reversed direction numbers.
     #[inline]
-    fn next_sobol<const N: usize>(&mut self, index: u32) -> [f64; 3] {
+    fn next_sobol<const N: usize>(&mut self, index_reversed: u32) -> [f64; 3] {
         let draw_key = mix64(self.key.wrapping_add(self.dimension.wrapping_mul(GOLDEN_GAMMA)));
         self.dimension += 1;
-        let shuffled = nested_uniform_scramble(index, draw_key as u32);
-        let low = mix64(draw_key ^ (index as u64).wrapping_mul(GOLDEN_GAMMA));
+        // The shuffled index and its reversal (= coordinate 0 of the point).
+        let shuffled_reversed = laine_karras_permutation(index_reversed, draw_key as u32);
+        let shuffled = shuffled_reversed.reverse_bits();
         // Scramble seeds of the coordinates: two 32-bit halves of one hash, and a third if needed.
         let seeds = mix64(draw_key ^ 0x5eed_5eed_5eed_5eed);
         let third = if N > 2 { mix64(seeds) as u32 } else { 0 };
         let scramble_seeds = [seeds as u32, (seeds >> 32) as u32, third];
         let mut out = [0.0; 3];
         for (j, v) in out.iter_mut().enumerate().take(N) {
-            let bits = nested_uniform_scramble(sobol(shuffled, j), scramble_seeds[j]);
-            let fill = (low >> (21 * j)) & ((1 << 21) - 1);
-            *v = unit_f64(((bits as u64) << 21) | fill);
+            // The coordinate reversed, so the scramble needs no reversal on the way in.
+            let reversed = if j == 0 { shuffled } else { sobol_reversed(shuffled, j) };
+            let bits = laine_karras_permutation(reversed, scramble_seeds[j]).reverse_bits();
+            *v = (bits as f64 + 0.5) * (1.0 / 4_294_967_296.0);
         }
         out
     }
@@ -210,8 +218,23 @@ const SOBOL_DIRECTIONS: [[u32; 32]; 2] = [sobol_directions(1, 0, [1, 0]), sobol_
 /// For each of dimensions 2 and 3 and each byte of the index, the XOR of
 /// the direction numbers of that byte's set bits: four look-ups per point
 /// instead of one XOR per set bit (a shuffled index has ~16 of 32 set).
+#[cfg(test)]
 const SOBOL_BYTE_TABLES: [[[u32; 256]; 4]; 2] =
     [sobol_byte_tables(&SOBOL_DIRECTIONS[0]), sobol_byte_tables(&SOBOL_DIRECTIONS[1])];
+
+/// The same tables of the bit-reversed direction numbers: XOR commutes with
+/// reversal, so they give the reversed coordinate directly.
+const SOBOL_REVERSED_BYTE_TABLES: [[[u32; 256]; 4]; 2] =
+    [sobol_byte_tables(&reversed(SOBOL_DIRECTIONS[0])), sobol_byte_tables(&reversed(SOBOL_DIRECTIONS[1]))];
+
+const fn reversed(mut directions: [u32; 32]) -> [u32; 32] {
+    let mut i = 0;
+    while i < 32 {
+        directions[i] = directions[i].reverse_bits();
+        i += 1;
+    }
+    directions
+}
 
 const fn sobol_byte_tables(directions: &[u32; 32]) -> [[u32; 256]; 4] {
     let mut t = [[0u32; 256]; 4];
@@ -235,13 +258,22 @@ const fn sobol_byte_tables(directions: &[u32; 32]) -> [[u32; 256]; 4] {
     t
 }
 
-/// Coordinate `dim` (0, 1 or 2) of Sobol point `index`, as a 32-bit fraction.
-#[inline]
+/// Coordinate `dim` (0, 1 or 2) of Sobol point `index`, as a 32-bit
+/// fraction (the tests' reference; the sampler uses [`sobol_reversed`]).
+#[cfg(test)]
 fn sobol(index: u32, dim: usize) -> u32 {
     if dim == 0 {
         return index.reverse_bits();
     }
     let t = &SOBOL_BYTE_TABLES[dim - 1];
+    let [b0, b1, b2, b3] = index.to_le_bytes();
+    t[0][b0 as usize] ^ t[1][b1 as usize] ^ t[2][b2 as usize] ^ t[3][b3 as usize]
+}
+
+/// Coordinate `dim` (1 or 2) of Sobol point `index`, bit-reversed.
+#[inline]
+fn sobol_reversed(index: u32, dim: usize) -> u32 {
+    let t = &SOBOL_REVERSED_BYTE_TABLES[dim - 1];
     let [b0, b1, b2, b3] = index.to_le_bytes();
     t[0][b0 as usize] ^ t[1][b1 as usize] ^ t[2][b2 as usize] ^ t[3][b3 as usize]
 }
@@ -260,8 +292,9 @@ fn laine_karras_permutation(mut x: u32, seed: u32) -> u32 {
 
 /// A hash-based nested uniform (Owen) scramble of a 32-bit fraction: each
 /// bit flips by a function of the seed and the more significant bits only,
-/// so points in one elementary interval stay together in one.
-#[inline]
+/// so points in one elementary interval stay together in one. The sampler
+/// inlines it (see `next_sobol`); this plain form is the tests' reference.
+#[cfg(test)]
 fn nested_uniform_scramble(x: u32, seed: u32) -> u32 {
     laine_karras_permutation(x.reverse_bits(), seed).reverse_bits()
 }
@@ -365,6 +398,39 @@ mod tests {
         assert_eq!(d, expect);
     }
 
+    /// The stream's draws are the plain construction: shuffle the index by a
+    /// nested scramble, take the Sobol point, scramble each coordinate,
+    /// centre it in its 2^−32 interval (the reversal shortcuts change nothing).
+    #[test]
+    fn sobol_draws_follow_the_plain_construction() {
+        for (seed, pixel, sample) in [(1u64, 5u64, 0u64), (7, 123_456, 77), (u64::MAX, 3, u32::MAX as u64)] {
+            let mut stream = SampleStream::with_sampler(Sampler::Sobol, seed, pixel, sample);
+            let key = stream.key;
+            for dimension in 0..12u64 {
+                let draw_key = mix64(key.wrapping_add(dimension.wrapping_mul(GOLDEN_GAMMA)));
+                let shuffled = nested_uniform_scramble(sample as u32, draw_key as u32);
+                let seeds = mix64(draw_key ^ 0x5eed_5eed_5eed_5eed);
+                let expect = |j: usize, seed: u32| {
+                    (nested_uniform_scramble(sobol(shuffled, j), seed) as f64 + 0.5) / 4_294_967_296.0
+                };
+                if dimension % 3 == 2 {
+                    let p = stream.next_3d();
+                    assert_eq!(
+                        p,
+                        DVec3::new(
+                            expect(0, seeds as u32),
+                            expect(1, (seeds >> 32) as u32),
+                            expect(2, mix64(seeds) as u32)
+                        )
+                    );
+                } else {
+                    let p = stream.next_2d();
+                    assert_eq!(p, DVec2::new(expect(0, seeds as u32), expect(1, (seeds >> 32) as u32)));
+                }
+            }
+        }
+    }
+
     /// The byte tables give the same points as one XOR per set index bit.
     #[test]
     fn sobol_tables_match_direction_numbers() {
@@ -373,6 +439,7 @@ mod tests {
                 let by_bits =
                     (0..32).filter(|b| (i >> b) & 1 == 1).fold(0, |x, b| x ^ SOBOL_DIRECTIONS[dim - 1][b as usize]);
                 assert_eq!(sobol(i, dim), by_bits, "index {i} dim {dim}");
+                assert_eq!(sobol_reversed(i, dim), by_bits.reverse_bits(), "index {i} dim {dim}");
             }
         }
     }

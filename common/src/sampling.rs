@@ -65,6 +65,23 @@ pub fn sin_cos_quarter(x: f64) -> (f64, f64) {
     (x * estrin9(&SIN_COEFFICIENTS, z), estrin9(&COS_COEFFICIENTS, z))
 }
 
+/// sin and cos of 2π·u for u in [0, 1]: the turn reduced to the nearest
+/// quarter (exact: u − q/4 has no rounding for u in [0, 1]) and finished by
+/// [`sin_cos_quarter`], which is several times cheaper than libm's sincos
+/// and is what light sampling of spheres pays per shadow ray.
+#[inline]
+pub fn sin_cos_turn(u: f64) -> (f64, f64) {
+    let quarter = (4.0 * u + 0.5) as i64; // round(4u) for u ≥ 0
+    let x = 2.0 * PI * (u - quarter as f64 * 0.25);
+    let (sin, cos) = sin_cos_quarter(x.clamp(-FRAC_PI_4, FRAC_PI_4));
+    match quarter & 3 {
+        0 => (sin, cos),
+        1 => (cos, -sin),
+        2 => (-sin, -cos),
+        _ => (-cos, sin),
+    }
+}
+
 /// Σ c[k]·z^k for k = 0..9.
 #[inline(always)]
 fn estrin9(c: &[f64; 9], z: f64) -> f64 {
@@ -123,8 +140,8 @@ pub fn cosine_hemisphere_pdf(cos_theta: f64) -> f64 {
 pub fn square_to_uniform_sphere(u: DVec2) -> DVec3 {
     let z = 1.0 - 2.0 * u.x;
     let r = (1.0 - z * z).max(0.0).sqrt();
-    let phi = 2.0 * PI * u.y;
-    DVec3::new(r * phi.cos(), r * phi.sin(), z)
+    let (sin_phi, cos_phi) = sin_cos_turn(u.y);
+    DVec3::new(r * cos_phi, r * sin_phi, z)
 }
 
 pub const UNIFORM_SPHERE_PDF: f64 = 1.0 / (4.0 * PI);
@@ -137,8 +154,8 @@ pub fn square_to_uniform_cone(u: DVec2, one_minus_cos_max: f64) -> DVec3 {
     let x = u.x * one_minus_cos_max; // 1 − cos θ
     let cos_theta = 1.0 - x;
     let sin_theta = (x * (2.0 - x)).max(0.0).sqrt();
-    let phi = 2.0 * PI * u.y;
-    DVec3::new(sin_theta * phi.cos(), sin_theta * phi.sin(), cos_theta)
+    let (sin_phi, cos_phi) = sin_cos_turn(u.y);
+    DVec3::new(sin_theta * cos_phi, sin_theta * sin_phi, cos_theta)
 }
 
 /// Solid-angle pdf of [`square_to_uniform_cone`] inside the cone.
@@ -352,6 +369,18 @@ mod tests {
                 x.sin()
             );
             assert!((c - x.cos()).abs() <= 2.0 * f64::EPSILON, "cos {x}: {c} vs {}", x.cos());
+        }
+    }
+
+    #[test]
+    fn turn_sin_cos_matches_libm() {
+        for i in 0..=40_000 {
+            let u = i as f64 / 40_000.0;
+            let (s, c) = sin_cos_turn(u);
+            let phi = 2.0 * PI * u;
+            // A few ulps of 1: the reduction's product 2π·(u − q/4) rounds once.
+            assert!((s - phi.sin()).abs() <= 4.0 * f64::EPSILON, "sin {u}: {s} vs {}", phi.sin());
+            assert!((c - phi.cos()).abs() <= 4.0 * f64::EPSILON, "cos {u}: {c} vs {}", phi.cos());
         }
     }
 
