@@ -6,7 +6,7 @@ use crate::integrator::trace_path;
 use crate::job::{TileRect, Unit};
 use crate::pulse::arrival_s;
 use crate::pulse_kernel::DepositKernel;
-use crate::sampler::SampleStream;
+use crate::sampler::{PixelStreams, SampleStream};
 use crate::scene::Scene;
 use crate::settings::RenderSettings;
 use rayon::prelude::*;
@@ -111,8 +111,9 @@ fn trace_pixel(
     let (w, h) = (settings.width() as f64, settings.height() as f64);
     let pixel_index = y as u64 * settings.width() as u64 + x as u64;
     let mut dropped = 0;
+    let streams = PixelStreams::new(settings.sampler(), settings.seed(), pixel_index);
     for sample in unit.samples.start..unit.samples.end() {
-        let mut stream = SampleStream::with_sampler(settings.sampler(), settings.seed(), pixel_index, sample);
+        let mut stream = SampleStream::of_pixel(&streams, sample);
         let jitter = stream.next_2d();
         let ray = camera.ray((x as f64 + jitter.x) / w, (y as f64 + jitter.y) / h);
         dropped += trace_path(scene, ray, &mut stream, settings.path(), &mut deposit).dropped as u64;

@@ -97,6 +97,22 @@ impl SampleStream {
         }
     }
 
+    /// The stream of sample `sample_index` of the pixel `pixel` holds: what
+    /// [`SampleStream::with_sampler`] gives, with the pixel's part of the key hashed once.
+    #[inline]
+    pub fn of_pixel(pixel: &PixelStreams, sample_index: u64) -> Self {
+        match pixel.sampler {
+            Sampler::Independent => {
+                SampleStream { key: mix64(pixel.pixel_key ^ sample_index), dimension: 0, sobol_index_reversed: None }
+            }
+            Sampler::Sobol => {
+                let block = sample_index >> 32;
+                let key = if block == 0 { pixel.sobol_block0_key } else { mix64(pixel.pixel_key ^ block) };
+                SampleStream { key, dimension: 0, sobol_index_reversed: Some((sample_index as u32).reverse_bits()) }
+            }
+        }
+    }
+
     /// Uniform in [0, 1), 53 bits.
     #[inline]
     pub fn next_f64(&mut self) -> f64 {
@@ -166,6 +182,27 @@ impl SampleStream {
             *v = (bits as f64 + 0.5) * (1.0 / 4_294_967_296.0);
         }
         out
+    }
+}
+
+/// The per-pixel part of a pixel's sample streams, for [`SampleStream::of_pixel`].
+#[derive(Debug, Clone, Copy)]
+pub struct PixelStreams {
+    sampler: Sampler,
+    /// The key after seed and pixel are folded in (the sampler's own constant included).
+    pixel_key: u64,
+    /// Sobol: the key of the first 2^32-sample block.
+    sobol_block0_key: u64,
+}
+
+impl PixelStreams {
+    pub fn new(sampler: Sampler, seed: u64, pixel_index: u64) -> PixelStreams {
+        let salt = match sampler {
+            Sampler::Independent => 0x6c75_7841_7572_756d,
+            Sampler::Sobol => 0x736f_626f_6c5f_6c75,
+        };
+        let pixel_key = mix64(mix64(seed ^ salt) ^ pixel_index);
+        PixelStreams { sampler, pixel_key, sobol_block0_key: mix64(pixel_key) }
     }
 }
 
@@ -312,6 +349,23 @@ mod tests {
                 assert_eq!(a.next_f64().to_bits(), b.next_f64().to_bits());
                 assert_eq!(a.next_2d(), b.next_2d());
                 assert_eq!(a.next_3d(), b.next_3d());
+            }
+        }
+    }
+
+    /// The per-pixel shortcut gives the streams `with_sampler` gives.
+    #[test]
+    fn pixel_streams_are_the_plain_streams() {
+        for sampler in [Sampler::Independent, Sampler::Sobol] {
+            for (seed, pixel) in [(0u64, 0u64), (9, 77), (u64::MAX, 123_456_789)] {
+                let streams = PixelStreams::new(sampler, seed, pixel);
+                for sample in [0u64, 1, 1000, u32::MAX as u64, 1 << 32, (5 << 32) + 3] {
+                    let mut a = SampleStream::with_sampler(sampler, seed, pixel, sample);
+                    let mut b = SampleStream::of_pixel(&streams, sample);
+                    for _ in 0..8 {
+                        assert_eq!(a.next_2d(), b.next_2d(), "{sampler:?} seed {seed} pixel {pixel} sample {sample}");
+                    }
+                }
             }
         }
     }

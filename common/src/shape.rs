@@ -153,6 +153,15 @@ impl Sphere {
             return None;
         }
         let q = b + disc.sqrt().copysign(b);
+        if c > 0.0 {
+            // Outside and heading in (b > 0, so q ≥ b > 0): c/q ≤ b² / q ≤ q is
+            // the near root and positive; the far root only counts when the
+            // near one is at or below t_min.
+            let near = c / q;
+            if near > t_min_m {
+                return (near < t_max_m).then_some(near);
+            }
+        }
         let (t0, t1) = if q == 0.0 { (0.0, 0.0) } else { (c / q, q) };
         let (near, far) = if t0 <= t1 { (t0, t1) } else { (t1, t0) };
         if near > t_min_m && near < t_max_m {
