@@ -113,7 +113,8 @@ impl SampleStream {
         }
     }
 
-    /// Uniform in [0, 1), 53 bits.
+    /// Uniform in [0, 1): 53 random bits (independent), or a 32-bit Sobol
+    /// coordinate centred in its 2^−32 interval (sobol).
     #[inline]
     pub fn next_f64(&mut self) -> f64 {
         match self.sobol_index_reversed {
