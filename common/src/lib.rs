@@ -21,6 +21,7 @@ pub mod job;
 pub mod material;
 pub mod mesh;
 pub mod pulse;
+pub mod pulse_kernel;
 pub mod ray;
 pub mod render;
 pub mod sampler;

@@ -6,7 +6,8 @@ use crate::histogram::TileHistogram;
 use crate::integrator::trace_path;
 use crate::job::{TileRect, Unit};
 use crate::pulse::arrival_s;
-use crate::sampler::SampleStream;
+use crate::pulse_kernel::DepositKernel;
+use crate::sampler::{PixelStreams, SampleStream};
 use crate::scene::Scene;
 use crate::settings::RenderSettings;
 use rayon::prelude::*;
@@ -49,6 +50,8 @@ pub fn render_unit(scene: &Scene, settings: &RenderSettings, unit: &Unit) -> Res
     let tile = unit.tile;
     let camera = scene.camera(settings.width() as f64 / settings.height() as f64);
     let mut hist = TileHistogram::new(tile, settings.bins().count());
+    // Built once per unit: a few hundred erfc calls.
+    let kernel = DepositKernel::new(*settings.pulse(), *settings.bins());
     let row_len = tile.width as usize * hist.pixel_stride();
     let stride = hist.pixel_stride();
     let dropped: u64 = hist
@@ -65,14 +68,7 @@ pub fn render_unit(scene: &Scene, settings: &RenderSettings, unit: &Unit) -> Res
                     unit,
                     tile.x0 + col as u32,
                     tile.y0 + row as u32,
-                    |length_m, radiance| {
-                        settings.pulse().spread(settings.bins(), arrival_s(length_m), |k, w| {
-                            let v = &mut px[k as usize * 3..k as usize * 3 + 3];
-                            v[0] += radiance.x * w;
-                            v[1] += radiance.y * w;
-                            v[2] += radiance.z * w;
-                        });
-                    },
+                    |length_m, radiance| kernel.deposit(arrival_s(length_m), radiance, px),
                 );
             }
             dropped
@@ -116,8 +112,9 @@ fn trace_pixel(
     let (w, h) = (settings.width() as f64, settings.height() as f64);
     let pixel_index = y as u64 * settings.width() as u64 + x as u64;
     let mut dropped = 0;
+    let streams = PixelStreams::new(settings.sampler(), settings.seed(), pixel_index);
     for sample in unit.samples.start..unit.samples.end() {
-        let mut stream = SampleStream::with_sampler(settings.sampler(), settings.seed(), pixel_index, sample);
+        let mut stream = SampleStream::of_pixel(&streams, sample);
         let jitter = stream.next_2d();
         let ray = match scene.pixel_filter() {
             PixelFilter::Box => camera.ray((x as f64 + jitter.x) / w, (y as f64 + jitter.y) / h),
