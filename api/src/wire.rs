@@ -9,6 +9,20 @@ use serde::{Deserialize, Serialize};
 pub struct LeaseRequest {
     /// A name for logs and metrics (host name, pod name).
     pub worker: String,
+    /// Memory the worker may use for one unit, bytes; the coordinator
+    /// leases only units that need no more. Absent (older workers): any unit.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub memory_bytes: Option<u64>,
+    /// Tracing threads the worker runs (for logs; every unit runs on any count).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub threads: Option<u32>,
+}
+
+impl LeaseRequest {
+    /// A request from `worker` that states no capacity.
+    pub fn named(worker: impl Into<String>) -> LeaseRequest {
+        LeaseRequest { worker: worker.into(), memory_bytes: None, threads: None }
+    }
 }
 
 /// `POST /v1/leases` answer when there is work.
@@ -115,6 +129,16 @@ pub struct JobStatus {
     pub paused_reason: Option<String>,
     /// Workers this job no longer leases to, with the reason.
     pub blocked_workers: Vec<BlockedWorker>,
+}
+
+/// `POST /v1/leases/{lease}/fail` body: the worker cannot trace its unit
+/// (it could not allocate the tile histogram, say). The lease ends at once
+/// and counts as a loss of the unit towards its quarantine.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LeaseFailure {
+    /// What went wrong, for the log and the job's failure reason.
+    pub reason: String,
 }
 
 /// `POST /v1/leases/{lease}/heartbeat` answer.

@@ -3,6 +3,13 @@
 use crate::job::TileRect;
 use rayon::prelude::*;
 
+/// The memory for a tile histogram could not be allocated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("cannot allocate the tile histogram: {bytes} bytes")]
+pub struct HistogramAllocError {
+    pub bytes: u64,
+}
+
 /// Per-pixel time histograms of one tile. Layout is pixel-major with each
 /// pixel's bins contiguous (`[(y·w + x)·bins + k]·3 + channel`), matching the
 /// deposit pattern: one path writes a few neighbouring bins of one pixel.
@@ -20,13 +27,25 @@ pub struct TileHistogram {
 }
 
 impl TileHistogram {
+    /// A zeroed histogram; panics if its memory cannot be had (use
+    /// [`TileHistogram::try_new`] where that must not end the process).
     pub fn new(rect: TileRect, bins: u32) -> TileHistogram {
+        TileHistogram::try_new(rect, bins).unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    /// A zeroed histogram, or an error if its memory cannot be allocated
+    /// (a worker reports that instead of aborting).
+    pub fn try_new(rect: TileRect, bins: u32) -> Result<TileHistogram, HistogramAllocError> {
+        let len = (rect.pixel_count() as u64).saturating_mul(bins as u64).saturating_mul(3);
+        let bytes = len.saturating_mul(8);
+        let too_big = HistogramAllocError { bytes };
+        let len = usize::try_from(len).map_err(|_| too_big)?;
+        let mut data = Vec::new();
+        data.try_reserve_exact(len).map_err(|_| too_big)?;
         // Zeroed on rayon's pool: a 64×64×200-bin tile is 20 MB, and zeroing
         // it on one thread left the other cores idle between units.
-        let len = rect.pixel_count() * bins as usize * 3;
-        let mut data = Vec::with_capacity(len);
         data.par_extend(rayon::iter::repeat_n(0.0, len));
-        TileHistogram { rect, bins, data, dropped: 0 }
+        Ok(TileHistogram { rect, bins, data, dropped: 0 })
     }
 
     pub fn rect(&self) -> TileRect {
@@ -95,5 +114,33 @@ impl TileHistogram {
             }
         }
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::job::JobSpec;
+    use crate::render::{RenderError, render_unit};
+
+    /// 4096² pixels × 10⁶ bins is 400 TB, more than any address space: the
+    /// allocation fails at once, and the unit is an error, not an abort.
+    #[test]
+    fn an_impossible_histogram_is_an_error_not_an_abort() {
+        let rect = TileRect { x0: 0, y0: 0, width: 4096, height: 4096 };
+        let e = TileHistogram::try_new(rect, 1_000_000).expect_err("400 TB cannot be allocated");
+        assert_eq!(e.bytes, 4096 * 4096 * 1_000_000 * 24);
+        let mut spec = JobSpec { tile: 4096, ..Default::default() };
+        (spec.settings.width, spec.settings.height, spec.settings.bins, spec.settings.spp) = (4096, 4096, 1_000_000, 1);
+        let job = spec.validate().expect("valid");
+        let unit = job.units()[0];
+        match render_unit(&job.scene, &job.settings, &unit) {
+            Err(RenderError::OutOfMemory { unit: 0, source }) => assert_eq!(source, e),
+            other => panic!("expected OutOfMemory, got {:?}", other.map(|h| h.rect())),
+        }
+        assert_eq!(
+            TileHistogram::try_new(TileRect { width: 2, height: 2, ..rect }, 3).expect("small").data().len(),
+            36
+        );
     }
 }

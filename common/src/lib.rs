@@ -10,6 +10,7 @@
 //! [`render::render_unit`] ties them together for one [`job::Unit`].
 
 pub mod aggregate;
+pub mod budget;
 pub mod camera;
 pub mod chunk;
 pub mod estimator;

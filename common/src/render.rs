@@ -16,6 +16,8 @@ pub enum RenderError {
     TileOutsideFrame { unit: u32, tile: TileRect, width: u32, height: u32 },
     #[error("unit {unit}: samples {start}..{end} exceed the job's {spp} samples per pixel")]
     SamplesOutOfRange { unit: u32, start: u64, end: u64, spp: u64 },
+    #[error("unit {unit}: {source}")]
+    OutOfMemory { unit: u32, source: crate::histogram::HistogramAllocError },
 }
 
 fn check_unit(settings: &RenderSettings, unit: &Unit) -> Result<(), RenderError> {
@@ -47,7 +49,8 @@ pub fn render_unit(scene: &Scene, settings: &RenderSettings, unit: &Unit) -> Res
     check_unit(settings, unit)?;
     let tile = unit.tile;
     let camera = scene.camera(settings.width() as f64 / settings.height() as f64);
-    let mut hist = TileHistogram::new(tile, settings.bins().count());
+    let mut hist = TileHistogram::try_new(tile, settings.bins().count())
+        .map_err(|source| RenderError::OutOfMemory { unit: unit.index, source })?;
     let row_len = tile.width as usize * hist.pixel_stride();
     let stride = hist.pixel_stride();
     let dropped: u64 = hist

@@ -152,7 +152,7 @@ fn main() -> anyhow::Result<()> {
                         break;
                     }
                     let t = Instant::now();
-                    let a = client.post_json("/v1/leases", &LeaseRequest { worker: name.clone() });
+                    let a = client.post_json("/v1/leases", &LeaseRequest::named(name.clone()));
                     lat.lease.push(t.elapsed());
                     let grant: LeaseGrant = match a {
                         Ok(a) if a.status == 200 => serde_json::from_slice(&a.body).expect("grant"),

@@ -37,6 +37,11 @@ impl Job {
         self.valid.units()
     }
 
+    /// The validated spec (settings, scene, plan).
+    pub fn valid(&self) -> &ValidJob {
+        &self.valid
+    }
+
     /// Number of tiles (units per batch).
     pub fn tile_count(&self) -> u32 {
         self.valid.tile_count()

@@ -41,6 +41,17 @@ pub struct LocalSummary {
 
 /// Renders `spec` into `options.out`, resuming whatever the store already holds.
 pub fn render_local(spec: &JobSpec, options: &LocalOptions) -> anyhow::Result<LocalSummary> {
+    // Refused before anything is written, unless the store already has the job (a resume).
+    let resuming = crate::job::Job::new(spec).is_ok_and(|j| options.data.join("jobs").join(&j.id).exists());
+    if !resuming {
+        let limits = crate::state::admission::AdmissionLimits {
+            unit_memory_budget_bytes: CoordinatorConfig::default().unit_memory_budget_bytes,
+            shard_budget_bytes: crate::store::DEFAULT_SHARD_BUDGET_BYTES,
+        };
+        crate::state::admission::admit(spec, &limits, &options.data).map_err(crate::cli::Refused)?;
+    }
+    // Held for the whole render: a second render into this store is refused.
+    let _lock = crate::store::lock::StoreLock::acquire(&options.data, "lux render")?;
     let store =
         Store::open(&options.data).with_context(|| format!("opening the store at {}", options.data.display()))?;
     let registry = Registry::open(store).context("loading the store's jobs")?;

@@ -18,9 +18,25 @@ pub struct WorkerArgs {
     /// Name reported to the coordinator (default: host name and process id).
     #[arg(long, env = "LUX_WORKER_NAME")]
     pub name: Option<String>,
+    /// Memory this worker may use for one unit, MiB (default: the cgroup's
+    /// memory limit, else the machine's memory); the coordinator leases only
+    /// units that fit.
+    #[arg(long = "memory-mib", env = "LUX_WORKER_MEMORY_MIB")]
+    pub memory_mib: Option<u64>,
     /// Longest pause between polls, seconds.
     #[arg(long = "max-backoff-s", env = "LUX_MAX_BACKOFF_S", default_value_t = 2.0)]
     pub max_backoff_s: f64,
+}
+
+/// Memory this process may use: the cgroup v2 limit (a container's), else
+/// the machine's total memory; None if neither can be read.
+fn memory_limit_bytes() -> Option<u64> {
+    let cgroup = std::fs::read_to_string("/sys/fs/cgroup/memory.max").ok().and_then(|s| s.trim().parse::<u64>().ok());
+    cgroup.or_else(|| {
+        let meminfo = std::fs::read_to_string("/proc/meminfo").ok()?;
+        let kib: u64 = meminfo.lines().find(|l| l.starts_with("MemTotal:"))?.split_whitespace().nth(1)?.parse().ok()?;
+        Some(kib * 1024)
+    })
 }
 
 /// Starts the thread pool and signal handlers, then runs until SIGTERM/SIGINT.
@@ -35,6 +51,8 @@ pub fn run_worker(args: &WorkerArgs) -> anyhow::Result<()> {
         token: args.connect.token()?,
         name: args.name.clone().unwrap_or_else(default_name),
         max_backoff: Duration::from_secs_f64(args.max_backoff_s.clamp(0.01, 60.0)),
+        memory_bytes: args.memory_mib.map(|m| m << 20).or_else(memory_limit_bytes),
+        threads: u32::try_from(rayon::current_num_threads()).ok(),
     };
     let stats = run(&config, &stop)?;
     tracing::info!(

@@ -7,10 +7,10 @@
 //! so a late or repeated upload is harmless.
 
 use anyhow::Context;
-use lux_api::wire::{LeaseGrant, LeaseRequest, UploadReply, UploadStatus};
+use lux_api::wire::{LeaseFailure, LeaseGrant, LeaseRequest, UploadReply, UploadStatus};
 use lux_common::chunk::{ChunkInfo, encode_chunk};
 use lux_common::job::{JobSpec, ValidJob};
-use lux_common::render::render_unit;
+use lux_common::render::{RenderError, render_unit};
 use std::collections::HashMap;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -28,7 +28,17 @@ pub struct WorkerConfig {
     pub name: String,
     /// Longest wait between polls when there is no work or the coordinator is unreachable.
     pub max_backoff: Duration,
+    /// Memory this worker may use for one unit, stated with each lease so
+    /// the coordinator leases only units that fit.
+    pub memory_bytes: Option<u64>,
+    /// Tracing threads, stated with each lease.
+    pub threads: Option<u32>,
 }
+
+/// Test-only fault switch: a worker whose environment sets this to a job id
+/// prefix aborts (SIGABRT) mid-trace on every unit of that job, as a worker
+/// killed by a unit would. The fault tests use it; never set it in production.
+pub const TEST_CRASH_ON_JOB_ENV: &str = "LUX_TEST_CRASH_ON_JOB";
 
 /// What a worker did before it stopped.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -55,8 +65,11 @@ pub fn run(config: &WorkerConfig, stop: &AtomicBool) -> anyhow::Result<WorkerSta
     let mut jobs: HashMap<String, Arc<ValidJob>> = HashMap::new();
     let mut stats = WorkerStats::default();
     let mut backoff = Duration::from_millis(50);
+    let crash_on_job = std::env::var(TEST_CRASH_ON_JOB_ENV).ok().filter(|p| !p.is_empty());
+    let request =
+        LeaseRequest { worker: config.name.clone(), memory_bytes: config.memory_bytes, threads: config.threads };
     while !stop.load(Ordering::Relaxed) {
-        let grant = match client.post_json("/v1/leases", &LeaseRequest { worker: config.name.clone() }) {
+        let grant = match client.post_json("/v1/leases", &request) {
             Ok(a) if a.status == 200 => serde_json::from_slice::<LeaseGrant>(&a.body).context("lease answer")?,
             Ok(a) if a.status == 204 => {
                 nap(backoff, stop);
@@ -111,6 +124,10 @@ pub fn run(config: &WorkerConfig, stop: &AtomicBool) -> anyhow::Result<WorkerSta
             let finished = AtomicBool::new(false);
             std::thread::scope(|s| {
                 s.spawn(|| heartbeat(&client, &grant, &finished));
+                if crash_on_job.as_deref().is_some_and(|prefix| grant.job_id.starts_with(prefix)) {
+                    eprintln!("{TEST_CRASH_ON_JOB_ENV}: aborting mid-trace on job {}", grant.job_id);
+                    std::process::abort();
+                }
                 let traced = render_unit(&job.scene, &job.settings, &grant.unit);
                 finished.store(true, Ordering::Relaxed);
                 traced
@@ -118,6 +135,16 @@ pub fn run(config: &WorkerConfig, stop: &AtomicBool) -> anyhow::Result<WorkerSta
         };
         let hist = match traced {
             Ok(h) => h,
+            Err(e @ RenderError::OutOfMemory { .. }) => {
+                // Give the unit back at once; the coordinator counts it towards
+                // the unit's quarantine and may lease it to a bigger worker.
+                tracing::error!(error = %e, "out of memory for this unit; reporting it to the coordinator");
+                let failure = LeaseFailure { reason: format!("worker {}: {e}", config.name) };
+                if let Err(e) = client.post_json(&format!("/v1/leases/{}/fail", grant.lease_id), &failure) {
+                    tracing::warn!(error = %e, "could not report the failure; the lease will expire");
+                }
+                continue;
+            }
             Err(e) => {
                 tracing::warn!(error = %e, "coordinator sent a unit this job cannot render; skipping");
                 continue;

@@ -7,7 +7,13 @@ use std::path::Path;
 
 pub fn submit(job: &JobArgs, connect: &ConnectArgs) -> anyhow::Result<()> {
     let spec = job.to_spec()?;
-    let status = connect.client()?.submit(&spec).map_err(|e| anyhow::anyhow!("submitting the job: {e}"))?;
+    let status = connect.client()?.submit(&spec).map_err(|e| match e {
+        // The coordinator's admission control (or its validation) refused the job.
+        lux_api::ClientError::Status { status: 422, message } => {
+            anyhow::Error::new(super::Refused(format!("the coordinator refused the job: {message}")))
+        }
+        e => anyhow::anyhow!("submitting the job: {e}"),
+    })?;
     println!("{}", status.id);
     Ok(())
 }

@@ -89,6 +89,24 @@ enum BenchCommand {
     Accuracy(bench::AccuracyArgs),
 }
 
+/// A job refused before anything was traced or stored (it cannot fit in
+/// memory or on disk); `lux` exits with [`REFUSED_EXIT_CODE`] for it.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct Refused(pub String);
+
+/// The exit status for a refused job; every other error exits 1.
+pub const REFUSED_EXIT_CODE: u8 = 2;
+
+/// The exit status for an error `main` returned.
+pub fn exit_code(error: &anyhow::Error) -> std::process::ExitCode {
+    let refused = error.chain().any(|e| {
+        e.downcast_ref::<Refused>().is_some()
+            || matches!(e.downcast_ref::<crate::state::OpError>(), Some(crate::state::OpError::Refused(_)))
+    });
+    std::process::ExitCode::from(if refused { REFUSED_EXIT_CODE } else { 1 })
+}
+
 /// Parses the command line and runs it.
 pub fn main() -> anyhow::Result<()> {
     tracing_subscriber::fmt()

@@ -38,6 +38,14 @@ pub struct ServeArgs {
     /// Write the per-bin EXR outputs as half floats (half the disk).
     #[arg(long = "exr-half", env = "LUX_EXR_HALF")]
     pub exr_half: bool,
+    /// Memory one unit may need in a worker, MiB (tile histogram and chunk
+    /// buffers); a job whose units need more is refused at submission.
+    #[arg(long = "unit-memory-mib", env = "LUX_UNIT_MEMORY_MIB", default_value_t = defaults().unit_memory_budget_bytes >> 20)]
+    pub unit_memory_mib: u64,
+    /// Distinct workers whose leases of one unit end with no upload (died,
+    /// stalled, could not trace it) before the unit is quarantined and its job fails.
+    #[arg(long = "quarantine-after", env = "LUX_QUARANTINE_AFTER", default_value_t = defaults().quarantine_after)]
+    pub quarantine_after: u32,
     /// Memory budget of one full-frame time-bin shard, MiB (fixed per job at creation).
     #[arg(long = "shard-mib", env = "LUX_SHARD_MIB", default_value_t = DEFAULT_SHARD_BUDGET_BYTES >> 20)]
     pub shard_mib: u64,
@@ -56,6 +64,8 @@ pub fn serve(args: &ServeArgs) -> anyhow::Result<()> {
     if !(args.lease_ttl_s.is_finite() && args.lease_ttl_s > 0.0) {
         anyhow::bail!("--lease-ttl-s must be a positive number of seconds, got {}", args.lease_ttl_s);
     }
+    // Held until the process exits; the kernel frees it if the process is killed.
+    let _lock = crate::store::lock::StoreLock::acquire(&args.data, "lux serve")?;
     let store = Store::with_shard_budget(&args.data, args.shard_mib.max(1) << 20)
         .with_context(|| format!("opening the data directory {}", args.data.display()))?;
     let registry = Registry::open(store).context("loading jobs from the data directory")?;
@@ -64,6 +74,8 @@ pub fn serve(args: &ServeArgs) -> anyhow::Result<()> {
         lease_ttl: std::time::Duration::from_secs_f64(args.lease_ttl_s),
         max_body_bytes: args.max_body_mib << 20,
         max_failures: args.max_failures.max(1),
+        unit_memory_budget_bytes: args.unit_memory_mib.max(1) << 20,
+        quarantine_after: args.quarantine_after.max(1),
         exr_precision: if args.exr_half { ExrPrecision::Half } else { ExrPrecision::Float },
         ..ServerConfig::default()
     };

@@ -62,7 +62,7 @@ impl From<OpError> for ApiError {
         match e {
             OpError::NotFound(m) => ApiError::NotFound(m),
             OpError::Conflict(m) => ApiError::Conflict(m),
-            OpError::Unprocessable(m) => ApiError::Unprocessable(m),
+            OpError::Unprocessable(m) | OpError::Refused(m) => ApiError::Unprocessable(m),
             OpError::DiskFull(m) => ApiError::InsufficientStorage(m),
             OpError::Store(e) => e.into(),
             OpError::Finalize(e) => ApiError::Internal(e.to_string()),

@@ -8,7 +8,7 @@ use axum::extract::rejection::JsonRejection;
 use axum::extract::{Path, State};
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
-use lux_api::wire::{HeartbeatReply, LeaseRequest};
+use lux_api::wire::{HeartbeatReply, LeaseFailure, LeaseRequest};
 use std::time::Instant;
 
 pub(super) async fn acquire(
@@ -16,7 +16,7 @@ pub(super) async fn acquire(
     body: Result<Json<LeaseRequest>, JsonRejection>,
 ) -> Result<Response, ApiError> {
     let request = json_body(body)?;
-    Ok(match state.coordinator.lease(&request.worker, Instant::now())? {
+    Ok(match state.coordinator.lease_within(&request.worker, request.memory_bytes, Instant::now())? {
         Some(grant) => Json(grant).into_response(),
         None => StatusCode::NO_CONTENT.into_response(),
     })
@@ -32,4 +32,15 @@ pub(super) async fn heartbeat(
     _body: Bytes,
 ) -> Result<Json<HeartbeatReply>, ApiError> {
     Ok(Json(state.coordinator.heartbeat(&lease, Instant::now())?))
+}
+
+/// A worker gives its lease back because it cannot trace the unit.
+pub(super) async fn fail(
+    State(state): State<AppState>,
+    Path(lease): Path<String>,
+    body: Result<Json<LeaseFailure>, JsonRejection>,
+) -> Result<StatusCode, ApiError> {
+    let failure = json_body(body)?;
+    state.coordinator.lease_failed(&lease, &failure.reason)?;
+    Ok(StatusCode::NO_CONTENT)
 }

@@ -44,6 +44,12 @@ pub(super) async fn metrics(State(state): State<AppState>) -> impl IntoResponse 
             "Uploads refused because the data disk was full.",
             c.disk_full.load(Ordering::Relaxed),
         ),
+        (
+            "lux_units_quarantined_total",
+            "counter",
+            "Units taken out of circulation after repeated lost leases (their jobs failed).",
+            c.units_quarantined.load(Ordering::Relaxed),
+        ),
     ];
     for (name, kind, help, value) in lines {
         let _ = write!(text, "# HELP {name} {help}\n# TYPE {name} {kind}\n{name} {value}\n");

@@ -39,6 +39,10 @@ pub struct ServerConfig {
     pub exr_precision: ExrPrecision,
     /// Rejected uploads (422) after which a worker gets no more units of that job.
     pub max_failures: u32,
+    /// Memory one unit may need; bigger jobs are refused at submission.
+    pub unit_memory_budget_bytes: u64,
+    /// Distinct workers that lose a unit before it is quarantined.
+    pub quarantine_after: u32,
 }
 
 impl Default for ServerConfig {
@@ -52,6 +56,8 @@ impl Default for ServerConfig {
             header_timeout: Duration::from_secs(30),
             exr_precision: coordinator.exr_precision,
             max_failures: coordinator.max_failures,
+            unit_memory_budget_bytes: coordinator.unit_memory_budget_bytes,
+            quarantine_after: coordinator.quarantine_after,
         }
     }
 }
@@ -63,6 +69,8 @@ impl ServerConfig {
             lease_ttl: self.lease_ttl,
             max_failures: self.max_failures,
             exr_precision: self.exr_precision,
+            unit_memory_budget_bytes: self.unit_memory_budget_bytes,
+            quarantine_after: self.quarantine_after,
         }
     }
 }

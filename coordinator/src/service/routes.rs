@@ -65,6 +65,7 @@ fn routes() -> Vec<Route> {
         at(Method::PUT, "/v1/jobs/{id}/units/{unit}", uploads::upload),
         at(Method::POST, "/v1/leases", leases::acquire),
         at(Method::POST, "/v1/leases/{lease}/heartbeat", leases::heartbeat),
+        at(Method::POST, "/v1/leases/{lease}/fail", leases::fail),
     ]
 }
 

@@ -11,4 +11,6 @@ pub struct Counters {
     pub chunk_bytes: AtomicU64,
     pub leases_granted: AtomicU64,
     pub disk_full: AtomicU64,
+    /// Units taken out of circulation (their jobs failed).
+    pub units_quarantined: AtomicU64,
 }

@@ -31,8 +31,11 @@ pub struct JobEntry {
 
 impl JobEntry {
     pub(super) fn new(store: JobStore) -> JobEntry {
+        let failed = store.failed_reason();
         let phase = if store.is_cancelled() {
             Phase::Cancelled
+        } else if failed.is_some() {
+            Phase::Failed
         } else if store.out_dir().join("render.json").exists() {
             Phase::Done
         } else if store.is_complete() {
@@ -42,7 +45,7 @@ impl JobEntry {
         };
         JobEntry {
             store,
-            state: Mutex::new(EntryState { phase, error: None, merged_here: 0, first_merge: None, paused: None }),
+            state: Mutex::new(EntryState { phase, error: failed, merged_here: 0, first_merge: None, paused: None }),
         }
     }
 
@@ -174,6 +177,23 @@ impl JobEntry {
             }
         }
         result
+    }
+
+    /// A unit cannot be rendered (see `state::quarantine`): a rendering or
+    /// paused job becomes `failed` with `reason`, recorded in the store so a
+    /// restart keeps it failed. True if this call failed it.
+    pub fn fail(&self, reason: &str) -> bool {
+        let mut state = self.state.lock().expect("lock");
+        if !matches!(state.phase, Phase::Rendering | Phase::Paused) {
+            return false;
+        }
+        if let Err(e) = self.store.mark_failed(reason) {
+            tracing::error!(job = %self.store.job.id, error = %e, "could not record the failure; a restart will retry the job");
+        }
+        state.paused = None;
+        state.phase = Phase::Failed;
+        state.error = Some(reason.to_string());
+        true
     }
 
     pub fn cancel(&self) -> Result<(), StoreError> {

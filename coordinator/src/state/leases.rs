@@ -66,12 +66,18 @@ impl LeaseTable {
 
     /// Drops leases past their expiry; returns how many.
     pub fn expire(&mut self, now: Instant) -> usize {
-        let expired: Vec<String> = self.leases.values().filter(|l| l.expires <= now).map(|l| l.id.clone()).collect();
-        for id in &expired {
-            self.remove(id);
+        self.expire_leases(now).len()
+    }
+
+    /// Drops leases past their expiry and returns them (each a unit whose
+    /// worker died or stalled).
+    pub fn expire_leases(&mut self, now: Instant) -> Vec<Lease> {
+        let expired: Vec<Lease> = self.leases.values().filter(|l| l.expires <= now).cloned().collect();
+        for lease in &expired {
+            self.remove(&lease.id);
         }
         self.expired_total += expired.len() as u64;
-        expired.len()
+        expired
     }
 
     pub fn is_leased(&self, job: &str, unit: u32) -> bool {
@@ -101,6 +107,13 @@ impl LeaseTable {
             }
             _ => false,
         }
+    }
+
+    /// Ends a live lease now and returns it (its worker gave it up).
+    pub fn take(&mut self, id: &str) -> Option<Lease> {
+        let lease = self.leases.get(id).cloned()?;
+        self.remove(id);
+        Some(lease)
     }
 
     /// The worker holding the live lease of `unit`, if any.

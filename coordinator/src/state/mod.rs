@@ -5,9 +5,11 @@
 //! against) is written once. Methods that touch the disk block: the service
 //! calls them off the async runtime.
 
+pub mod admission;
 mod counters;
 pub mod entry;
 pub mod leases;
+pub mod quarantine;
 pub mod registry;
 
 pub use counters::Counters;
@@ -18,6 +20,7 @@ use crate::finalize::{ExrPrecision, preview_png};
 use crate::job::JobSpec;
 use crate::store::{Ingest, StoreError};
 use leases::LeaseTable;
+use quarantine::LossLedger;
 use lux_api::wire::{HeartbeatReply, JobStatus, LeaseGrant, OutputList, Phase, UploadStatus};
 use std::path::PathBuf;
 use std::sync::atomic::Ordering;
@@ -33,11 +36,22 @@ pub struct CoordinatorConfig {
     pub max_failures: u32,
     /// Precision of the per-bin EXR outputs.
     pub exr_precision: ExrPrecision,
+    /// Memory one unit may need; a job whose units need more is refused.
+    pub unit_memory_budget_bytes: u64,
+    /// Distinct workers whose leases of one unit end with no upload before
+    /// the unit is quarantined and its job fails.
+    pub quarantine_after: u32,
 }
 
 impl Default for CoordinatorConfig {
     fn default() -> Self {
-        CoordinatorConfig { lease_ttl: Duration::from_secs(30), max_failures: 3, exr_precision: ExrPrecision::Float }
+        CoordinatorConfig {
+            lease_ttl: Duration::from_secs(30),
+            max_failures: 3,
+            exr_precision: ExrPrecision::Float,
+            unit_memory_budget_bytes: lux_common::budget::DEFAULT_UNIT_MEMORY_BUDGET_BYTES,
+            quarantine_after: quarantine::DEFAULT_QUARANTINE_AFTER,
+        }
     }
 }
 
@@ -54,6 +68,10 @@ pub enum OpError {
     /// The request is well formed but wrong (an invalid job, a bad worker name).
     #[error("{0}")]
     Unprocessable(String),
+    /// The job cannot run within this coordinator's limits (memory per
+    /// unit, finalisation, disk); the message has the numbers.
+    #[error("{0}")]
+    Refused(String),
     /// The data disk is full; the job is paused.
     #[error("{0}")]
     DiskFull(String),
@@ -79,6 +97,7 @@ pub struct Uploaded {
 pub struct Coordinator {
     registry: Registry,
     leases: Mutex<LeaseTable>,
+    losses: Mutex<LossLedger>,
     counters: Counters,
     config: CoordinatorConfig,
 }
@@ -94,6 +113,7 @@ impl Coordinator {
                 format!("{started:x}"),
                 config.max_failures,
             )),
+            losses: Mutex::new(LossLedger::new(config.quarantine_after)),
             counters: Counters::default(),
             config,
         }
@@ -131,9 +151,26 @@ impl Coordinator {
 
     /// Creates a job (true) or finds the one with the same spec (false). Blocks.
     pub fn submit(&self, spec: &JobSpec) -> Result<(Arc<JobEntry>, bool), OpError> {
+        if let Ok(id) = crate::job::Job::new(spec).map(|j| j.id) {
+            if let Some(existing) = self.registry.get(&id) {
+                return Ok((existing, false));
+            }
+        }
+        admission::admit(spec, &self.admission_limits(), self.registry.store().root()).map_err(|reason| {
+            tracing::warn!(%reason, "job refused");
+            OpError::Refused(reason)
+        })?;
         let (entry, created) = self.registry.create(spec)?;
         tracing::info!(job = %entry.store.job.id, created, "job submitted");
         Ok((entry, created))
+    }
+
+    /// What a new job is admitted against.
+    pub fn admission_limits(&self) -> admission::AdmissionLimits {
+        admission::AdmissionLimits {
+            unit_memory_budget_bytes: self.config.unit_memory_budget_bytes,
+            shard_budget_bytes: self.registry.store().shard_budget_bytes(),
+        }
     }
 
     pub fn job(&self, id: &str) -> Result<JobStatus, OpError> {
@@ -154,20 +191,38 @@ impl Coordinator {
         let entry = self.find(id)?;
         entry.cancel()?;
         self.leases.lock().expect("lock").release_job(id);
+        self.losses.lock().expect("lock").forget_job(id);
         Ok(self.status_of(&entry))
     }
 
     /// The next unit for `worker`: the oldest job first, skipping jobs that
     /// blocked it and units already leased.
     pub fn lease(&self, worker: &str, now: Instant) -> Result<Option<LeaseGrant>, OpError> {
+        self.lease_within(worker, None, now)
+    }
+
+    /// As [`Coordinator::lease`] for a worker that may use `memory_bytes`
+    /// for a unit: jobs whose units need more are skipped, so they wait for
+    /// a bigger worker instead of killing this one.
+    pub fn lease_within(
+        &self,
+        worker: &str,
+        memory_bytes: Option<u64>,
+        now: Instant,
+    ) -> Result<Option<LeaseGrant>, OpError> {
         if worker.is_empty() || worker.len() > 256 {
             return Err(OpError::Unprocessable("worker: must be 1 to 256 characters".into()));
         }
         let mut leases = self.leases.lock().expect("lock");
-        leases.expire(now);
+        for lost in leases.expire_leases(now) {
+            self.lost(&mut leases, &lost.job, lost.unit.index, &lost.worker);
+        }
         for entry in self.registry.list() {
             let job = &entry.store.job.id;
             if leases.is_blocked(job, worker) || !entry.leasable(now) {
+                continue;
+            }
+            if memory_bytes.is_some_and(|m| self.unit_memory_bytes(&entry) > m) {
                 continue;
             }
             if let Some(unit) = entry.store.next_missing(|u| leases.is_leased(job, u)) {
@@ -197,6 +252,19 @@ impl Coordinator {
         }
     }
 
+    /// The worker holding `lease` cannot trace its unit (`reason`): the
+    /// lease ends now and counts as a loss of the unit (see `quarantine`).
+    pub fn lease_failed(&self, lease: &str, reason: &str) -> Result<(), OpError> {
+        let mut leases = self.leases.lock().expect("lock");
+        let Some(l) = leases.take(lease) else {
+            return Err(OpError::NotFound(format!("lease {lease} is unknown or expired")));
+        };
+        let reason: String = reason.chars().take(1000).collect();
+        tracing::warn!(job = %l.job, unit = l.unit.index, worker = %l.worker, %reason, "worker cannot trace its unit");
+        self.lost(&mut leases, &l.job, l.unit.index, &l.worker);
+        Ok(())
+    }
+
     /// Validates a unit's chunk and merges it. A rejected chunk counts
     /// against the worker that names itself in `worker` (never against a
     /// lease holder that may not have sent it); a full disk pauses the job.
@@ -215,6 +283,7 @@ impl Coordinator {
             tracing::info!(job = %id, "a write succeeded; job resumed");
         }
         self.leases.lock().expect("lock").release_unit(id, unit);
+        self.losses.lock().expect("lock").forget_unit(id, unit);
         let status = match ingest {
             Ingest::Merged => {
                 self.counters.chunks_merged.fetch_add(1, Ordering::Relaxed);
@@ -231,6 +300,27 @@ impl Coordinator {
             entry.clone()
         });
         Ok(Uploaded { status, completed })
+    }
+
+    /// Memory the job's largest unit needs in a worker.
+    fn unit_memory_bytes(&self, entry: &JobEntry) -> u64 {
+        let shard_budget = self.registry.store().shard_budget_bytes();
+        lux_common::budget::JobRequirements::of(entry.store.job.valid(), shard_budget).unit_memory_bytes
+    }
+
+    /// `worker`'s lease of `unit` ended with no upload. The loss that makes
+    /// the unit's count reach `quarantine_after` fails the job: its leases
+    /// end and the queue moves on to the next job.
+    fn lost(&self, leases: &mut LeaseTable, job: &str, unit: u32, worker: &str) {
+        tracing::info!(job = %job, unit, worker = %worker, "lease ended with no upload");
+        let Some(quarantined) = self.losses.lock().expect("lock").record(job, unit, worker) else { return };
+        let reason = quarantined.reason();
+        if self.registry.get(job).is_some_and(|entry| entry.fail(&reason)) {
+            self.counters.units_quarantined.fetch_add(1, Ordering::Relaxed);
+            tracing::error!(job = %job, unit, worker = %worker, %reason, "unit quarantined; job failed");
+            leases.release_job(job);
+            self.losses.lock().expect("lock").forget_job(job);
+        }
     }
 
     fn refused(&self, entry: &JobEntry, unit: u32, worker: Option<&str>, e: StoreError) -> OpError {

@@ -39,6 +39,11 @@ impl Registry {
         Ok((entry, true))
     }
 
+    /// The data directory the jobs live in.
+    pub fn store(&self) -> &Store {
+        &self.store
+    }
+
     pub fn get(&self, id: &str) -> Option<Arc<JobEntry>> {
         self.jobs.read().expect("lock").iter().find(|j| j.store.job.id == id).cloned()
     }

@@ -180,6 +180,17 @@ impl JobStore {
         self.dir.join("cancelled").exists()
     }
 
+    /// Why the job failed, if a unit was quarantined (the `failed` marker).
+    pub fn failed_reason(&self) -> Option<String> {
+        fs::read_to_string(self.dir.join("failed")).ok().map(|r| r.trim_end().to_string())
+    }
+
+    /// Records that the job failed and why, so a restarted coordinator does
+    /// not lease its units again. Removing the file makes it render again.
+    pub fn mark_failed(&self, reason: &str) -> Result<(), StoreError> {
+        atomic_write(&self.dir.join("failed"), format!("{reason}\n").as_bytes())
+    }
+
     pub fn cancel(&self) -> Result<(), StoreError> {
         atomic_write(&self.dir.join("cancelled"), b"cancelled\n")
     }

@@ -16,6 +16,7 @@
 mod accumulator;
 mod files;
 mod job_store;
+pub mod lock;
 
 pub use accumulator::{Accumulator, AccumulatorError, AccumulatorHeader};
 pub use files::{atomic_write, is_disk_full, list_regular_files, replace_file};
@@ -110,6 +111,16 @@ impl Store {
         Ok(Store { root, shard_budget_bytes })
     }
 
+    /// The data directory.
+    pub fn root(&self) -> &std::path::Path {
+        &self.root
+    }
+
+    /// Memory budget of one full-frame shard of a new job.
+    pub fn shard_budget_bytes(&self) -> u64 {
+        self.shard_budget_bytes
+    }
+
     fn job_dir(&self, id: &str) -> PathBuf {
         self.root.join("jobs").join(id)
     }
@@ -125,8 +136,8 @@ impl Store {
         let dir = self.job_dir(&job.id);
         let record_path = dir.join("job.json");
         if !record_path.exists() {
-            let per_bin = job.settings.width() as u64 * job.settings.height() as u64 * 3 * 8;
-            let shard_bins = (self.shard_budget_bytes / per_bin).clamp(1, job.settings.bins().count() as u64) as u32;
+            let (w, h, bins) = (job.settings.width(), job.settings.height(), job.settings.bins().count());
+            let shard_bins = lux_common::budget::shard_bins_for(w, h, bins, self.shard_budget_bytes);
             let created_unix_ms =
                 std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_millis() as u64);
             let record = JobRecord { spec: spec.clone(), shard_bins, created_unix_ms, queue_seq };

@@ -24,7 +24,7 @@ const FAST_WORKER: &[&str] = &["--max-backoff-s", "0.2"];
 
 /// `POST /v1/leases` as `worker`: the grant, or None on 204.
 fn lease(c: &Client, worker: &str) -> Option<LeaseGrant> {
-    let a = c.post_json("/v1/leases", &LeaseRequest { worker: worker.into() }).expect("lease request");
+    let a = c.post_json("/v1/leases", &LeaseRequest::named(worker)).expect("lease request");
     match a.status {
         200 => Some(serde_json::from_slice(&a.body).expect("grant json")),
         204 => None,

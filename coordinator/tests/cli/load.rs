@@ -73,7 +73,7 @@ fn hundred_queued_jobs_lease_in_submission_order_and_gets_stay_fast() {
     loop {
         let worker = format!("w{}", order.len() % 10);
         let t = Instant::now();
-        let a = c.post_json("/v1/leases", &LeaseRequest { worker }).expect("lease");
+        let a = c.post_json("/v1/leases", &LeaseRequest::named(worker)).expect("lease");
         lease_latencies.push(t.elapsed());
         if a.status == 204 {
             break;

@@ -6,5 +6,6 @@ mod faults;
 mod hostile;
 mod http;
 mod load;
+mod robust;
 mod local_render;
 mod support;

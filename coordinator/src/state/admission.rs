@@ -1,0 +1,98 @@
+//! Admission control: a job is refused, with the numbers and what to change, before anything is traced or stored if a unit, its finalisation or its store cannot fit.
+//!
+//! The same check for `lux render` and `POST /v1/jobs` ([`super::Coordinator::submit`]
+//! calls it); the arithmetic is `lux_common::budget`'s.
+
+use crate::job::JobSpec;
+use lux_common::budget::{JobRequirements, human_bytes};
+use std::path::Path;
+
+/// The limits a job is admitted against.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct AdmissionLimits {
+    /// Memory one unit may need in a worker (and the coordinator, which decodes its chunk).
+    pub unit_memory_budget_bytes: u64,
+    /// Memory of one full-frame shard (the coordinator's finalisation).
+    pub shard_budget_bytes: u64,
+}
+
+/// Refuses `spec` if it cannot run within `limits`, or if its store and
+/// outputs need more than the free space of the disk holding `data_dir`
+/// (space other queued jobs will still use is not reserved). Invalid specs
+/// pass here and are refused by validation with their own message.
+pub fn admit(spec: &JobSpec, limits: &AdmissionLimits, data_dir: &Path) -> Result<(), String> {
+    let Ok(valid) = spec.validate() else { return Ok(()) };
+    let needs = JobRequirements::of(&valid, limits.shard_budget_bytes);
+    let bins = valid.settings.bins().count();
+    let mut problems = Vec::new();
+    if needs.unit_memory_bytes > limits.unit_memory_budget_bytes {
+        let fix = match JobRequirements::largest_tile_within(limits.unit_memory_budget_bytes, bins) {
+            Some(tile) => format!("use --tile {tile} (\"tile\": {tile}) or smaller, or fewer bins"),
+            None => "even a 1-pixel tile does not fit: use fewer bins".to_string(),
+        };
+        problems.push(format!(
+            "a unit needs {} of memory ({}-pixel tile × {bins} bins × 3 × 8 bytes = {} of histogram, and its chunk \
+             buffers), over the per-unit budget of {}: {fix}",
+            human_bytes(needs.unit_memory_bytes),
+            needs.tile_pixels,
+            human_bytes(needs.histogram_bytes),
+            human_bytes(limits.unit_memory_budget_bytes),
+        ));
+    }
+    if needs.finalize_memory_bytes > limits.shard_budget_bytes {
+        problems.push(format!(
+            "finalisation needs {} of memory for one full-frame shard of {} bin(s), over the shard budget of {}: \
+             use fewer pixels",
+            human_bytes(needs.finalize_memory_bytes),
+            needs.shard_bins,
+            human_bytes(limits.shard_budget_bytes),
+        ));
+    }
+    if let Some(free) = free_space(data_dir) {
+        if needs.disk_bytes() > free {
+            problems.push(format!(
+                "the store and outputs need up to {} of disk ({} of accumulators, {} of outputs), but the data disk \
+                 at {} has {} free: use fewer pixels or bins, or free space",
+                human_bytes(needs.disk_bytes()),
+                human_bytes(needs.store_disk_bytes),
+                human_bytes(needs.output_disk_bytes),
+                data_dir.display(),
+                human_bytes(free),
+            ));
+        }
+    }
+    if problems.is_empty() { Ok(()) } else { Err(format!("job refused: {}", problems.join("; "))) }
+}
+
+/// Free space for an unprivileged writer on the disk holding `dir` (or its
+/// nearest existing ancestor: a local render's store may not exist yet).
+fn free_space(dir: &Path) -> Option<u64> {
+    dir.ancestors().find(|p| p.exists()).or(Some(Path::new("."))).and_then(|p| fs4::available_space(p).ok())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const LIMITS: AdmissionLimits = AdmissionLimits { unit_memory_budget_bytes: 1 << 30, shard_budget_bytes: 256 << 20 };
+
+    #[test]
+    fn a_million_bins_is_refused_with_the_numbers_and_the_tile_that_fits() {
+        let mut spec = JobSpec::default();
+        (spec.settings.width, spec.settings.height, spec.settings.bins) = (128, 128, 1_000_000);
+        let e = admit(&spec, &LIMITS, Path::new("/")).expect_err("refused");
+        assert!(e.contains("a unit needs 183.1 GiB of memory (4096-pixel tile × 1000000 bins"), "{e}");
+        assert!(e.contains("per-unit budget of 1.0 GiB: use --tile 4"), "{e}");
+        spec.settings.bins = 200;
+        admit(&spec, &LIMITS, Path::new("/")).expect("a small job is admitted");
+    }
+
+    #[test]
+    fn a_65536_square_frame_is_refused_for_its_disk_and_its_shard() {
+        let mut spec = JobSpec::default();
+        (spec.settings.width, spec.settings.height) = (65536, 65536);
+        let e = admit(&spec, &LIMITS, Path::new("/")).expect_err("refused");
+        assert!(e.contains("need up to 22.5 TiB of disk (19.2 TiB of accumulators"), "{e}");
+        assert!(e.contains("finalisation needs 96.0 GiB"), "{e}");
+    }
+}
