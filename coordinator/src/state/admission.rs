@@ -42,7 +42,7 @@ pub fn admit(spec: &JobSpec, limits: &AdmissionLimits, data_dir: &Path) -> Resul
     if needs.finalize_memory_bytes > limits.shard_budget_bytes {
         problems.push(format!(
             "finalisation needs {} of memory for one full-frame shard of {} bin(s), over the shard budget of {}: \
-             use fewer pixels",
+             use fewer pixels (or a larger `lux serve --shard-mib`)",
             human_bytes(needs.finalize_memory_bytes),
             needs.shard_bins,
             human_bytes(limits.shard_budget_bytes),
@@ -74,7 +74,8 @@ fn free_space(dir: &Path) -> Option<u64> {
 mod tests {
     use super::*;
 
-    const LIMITS: AdmissionLimits = AdmissionLimits { unit_memory_budget_bytes: 1 << 30, shard_budget_bytes: 256 << 20 };
+    const LIMITS: AdmissionLimits =
+        AdmissionLimits { unit_memory_budget_bytes: 1 << 30, shard_budget_bytes: 256 << 20 };
 
     #[test]
     fn a_million_bins_is_refused_with_the_numbers_and_the_tile_that_fits() {
@@ -92,7 +93,7 @@ mod tests {
         let mut spec = JobSpec::default();
         (spec.settings.width, spec.settings.height) = (65536, 65536);
         let e = admit(&spec, &LIMITS, Path::new("/")).expect_err("refused");
-        assert!(e.contains("need up to 22.5 TiB of disk (19.2 TiB of accumulators"), "{e}");
+        assert!(e.contains("need up to 30.5 TiB of disk (18.8 TiB of accumulators"), "{e}");
         assert!(e.contains("finalisation needs 96.0 GiB"), "{e}");
     }
 }

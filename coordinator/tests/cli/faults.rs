@@ -164,7 +164,11 @@ fn killed_stalled_and_late_workers_lose_nothing_and_merge_nothing_twice() {
     let dir = temp_dir("chaos");
     let data = dir.join("data");
     let port = free_port();
-    let _coordinator = start_coordinator(port, &data, &["--lease-ttl-s", "1"]);
+    // Kills are random, so two could land on workers re-tracing the unit the
+    // staller lost: that unit would be quarantined (a unit lost by 3 workers
+    // is one that kills them). This test is about losing nothing; the
+    // quarantine has its own (robust.rs).
+    let _coordinator = start_coordinator(port, &data, &["--lease-ttl-s", "1", "--quarantine-after", "8"]);
     let job = submit(port, BIGGER);
     let c = client(port);
 

@@ -6,6 +6,6 @@ mod faults;
 mod hostile;
 mod http;
 mod load;
-mod robust;
 mod local_render;
+mod robust;
 mod support;

@@ -12,7 +12,12 @@ use std::time::{Duration, Instant};
 
 /// `lux submit` of `flags` to the coordinator on `port`.
 fn submit_output(port: u16, flags: &[&str]) -> std::process::Output {
-    lux().arg("submit").args(flags).args(["--coordinator", &format!("http://127.0.0.1:{port}")]).output().expect("lux submit")
+    lux()
+        .arg("submit")
+        .args(flags)
+        .args(["--coordinator", &format!("http://127.0.0.1:{port}")])
+        .output()
+        .expect("lux submit")
 }
 
 fn stderr(output: &std::process::Output) -> String {
@@ -66,7 +71,10 @@ fn a_65536_square_job_is_refused_with_the_disk_it_would_need() {
     let message = stderr(&output);
     eprintln!("lux submit: {:?}\n{message}", output.status);
     assert_eq!(output.status.code(), Some(2), "{message}");
-    assert!(message.contains("the store and outputs need up to 30.5 TiB of disk (18.8 TiB of accumulators"), "{message}");
+    assert!(
+        message.contains("the store and outputs need up to 30.5 TiB of disk (18.8 TiB of accumulators"),
+        "{message}"
+    );
     assert!(message.contains("free"), "{message}");
     assert_eq!(client(port).jobs().expect("jobs").len(), 0);
     let _ = std::fs::remove_dir_all(&dir);
@@ -82,7 +90,10 @@ fn units_go_only_to_workers_they_fit_and_given_back_leases_count_as_losses() {
     let port = free_port();
     let _coordinator = start_coordinator(port, &dir.join("data"), &["--quarantine-after", "3"]);
     // 48 × 36 pixels in one tile, 60 bins: the unit needs 48·36·60·24·2 = 4 976 640 bytes.
-    let job = crate::cluster::submit(port, &["--width", "48", "--height", "36", "--tile", "64", "--spp", "1", "--bins", "60"]);
+    let job = crate::cluster::submit(
+        port,
+        &["--width", "48", "--height", "36", "--tile", "64", "--spp", "1", "--bins", "60"],
+    );
     let c = client(port);
     let lease = |body: serde_json::Value| c.post_json("/v1/leases", &body).expect("lease");
     let small = lease(serde_json::json!({"worker": "small", "memory_bytes": 4_976_639, "threads": 1}));
@@ -116,12 +127,22 @@ fn units_go_only_to_workers_they_fit_and_given_back_leases_count_as_losses() {
 
 /// A worker process with the test-only crash switch for `job`: it aborts mid-trace on that job's units.
 fn start_crashing_worker(port: u16, job: &str) -> Proc {
-    Proc(lux()
-        .args(["worker", "--coordinator", &format!("http://127.0.0.1:{port}"), "--threads", "1", "--max-backoff-s", "0.2"])
-        .env(lux_worker::TEST_CRASH_ON_JOB_ENV, job)
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("spawn worker"))
+    Proc(
+        lux()
+            .args([
+                "worker",
+                "--coordinator",
+                &format!("http://127.0.0.1:{port}"),
+                "--threads",
+                "1",
+                "--max-backoff-s",
+                "0.2",
+            ])
+            .env(lux_worker::TEST_CRASH_ON_JOB_ENV, job)
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("spawn worker"),
+    )
 }
 
 /// A job whose unit kills every worker that traces it (SIGABRT mid-trace,
@@ -137,7 +158,10 @@ fn a_unit_that_kills_its_workers_is_quarantined_and_the_job_behind_it_finishes()
     let port = free_port();
     let flags = ["--lease-ttl-s", "1", "--quarantine-after", "3"];
     let mut coordinator = start_coordinator(port, &data, &flags);
-    let deadly = crate::cluster::submit(port, &["--width", "16", "--height", "16", "--tile", "16", "--spp", "1", "--bins", "10"]);
+    let deadly = crate::cluster::submit(
+        port,
+        &["--width", "16", "--height", "16", "--tile", "16", "--spp", "1", "--bins", "10"],
+    );
     let behind = crate::cluster::submit(port, SMALL);
     let started = Instant::now();
     let mut deaths = Vec::new();
