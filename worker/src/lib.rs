@@ -66,7 +66,7 @@ pub fn run(config: &WorkerConfig, stop: &AtomicBool) -> anyhow::Result<WorkerSta
     let mut stats = WorkerStats::default();
     let mut backoff = Duration::from_millis(50);
     let crash_on_job = std::env::var(TEST_CRASH_ON_JOB_ENV).ok().filter(|p| !p.is_empty());
-    let request =
+    let mut request =
         LeaseRequest { worker: config.name.clone(), memory_bytes: config.memory_bytes, threads: config.threads };
     while !stop.load(Ordering::Relaxed) {
         let grant = match client.post_json("/v1/leases", &request) {
@@ -74,6 +74,13 @@ pub fn run(config: &WorkerConfig, stop: &AtomicBool) -> anyhow::Result<WorkerSta
             Ok(a) if a.status == 204 => {
                 nap(backoff, stop);
                 backoff = (backoff * 2).min(config.max_backoff);
+                continue;
+            }
+            // A coordinator older than the capacity fields refuses them
+            // (its LeaseRequest denies unknown fields): lease as before.
+            Ok(a) if a.status == 422 && (request.memory_bytes.is_some() || request.threads.is_some()) => {
+                tracing::warn!(error = %error_text(&a), "the coordinator refused our capacity fields; leasing without them");
+                request = LeaseRequest::named(config.name.clone());
                 continue;
             }
             Ok(a) if a.status == 401 || a.status == 403 => {

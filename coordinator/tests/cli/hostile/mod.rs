@@ -185,7 +185,10 @@ fn oversized_bodies_are_413_on_every_route() {
     let body_routes = body_routes();
     let mut methods: Vec<String> = body_routes.iter().map(|r| format!("{} {}", r.method, r.path)).collect();
     methods.sort();
-    assert_eq!(methods, ["POST /v1/jobs", "POST /v1/leases", "PUT /v1/jobs/{id}/units/{unit}"]);
+    assert_eq!(
+        methods,
+        ["POST /v1/jobs", "POST /v1/leases", "POST /v1/leases/{lease}/fail", "PUT /v1/jobs/{id}/units/{unit}"]
+    );
     for route in body_routes {
         let path = concrete(&route, &job);
         // A JSON-looking body, so that the JSON routes buffer it whole.
