@@ -86,11 +86,6 @@ impl JobRequirements {
         let pixels = budget_bytes / per_pixel;
         (pixels >= 1).then(|| (pixels as f64).sqrt().floor().clamp(1.0, 4096.0) as u32)
     }
-
-    /// Disk the job needs on the data disk: store and outputs.
-    pub fn disk_bytes(&self) -> u64 {
-        self.store_disk_bytes.saturating_add(self.output_disk_bytes)
-    }
 }
 
 /// Bytes as a person reads them (binary units: "1.0 GiB").

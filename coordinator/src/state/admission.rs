@@ -16,10 +16,13 @@ pub struct AdmissionLimits {
     pub shard_budget_bytes: u64,
 }
 
-/// Refuses `spec` if it cannot run within `limits`, or if its store and
-/// outputs need more than the free space of the disk holding `data_dir`
-/// (space other queued jobs will still use is not reserved). Invalid specs
-/// pass here and are refused by validation with their own message.
+/// Refuses `spec` if it cannot run within `limits`, or if its store (the
+/// accumulators) needs more than the free space of the disk holding
+/// `data_dir` (space other queued jobs will still use is not reserved).
+/// Outputs are not counted against it: they are written last, and if they do
+/// not fit, finalisation fails with the reason and leaves the store whole to
+/// finalise again once space is freed. Invalid specs pass here and are
+/// refused by validation with their own message.
 pub fn admit(spec: &JobSpec, limits: &AdmissionLimits, data_dir: &Path) -> Result<(), String> {
     let Ok(valid) = spec.validate() else { return Ok(()) };
     let needs = JobRequirements::of(&valid, limits.shard_budget_bytes);
@@ -49,11 +52,10 @@ pub fn admit(spec: &JobSpec, limits: &AdmissionLimits, data_dir: &Path) -> Resul
         ));
     }
     if let Some(free) = free_space(data_dir) {
-        if needs.disk_bytes() > free {
+        if needs.store_disk_bytes > free {
             problems.push(format!(
-                "the store and outputs need up to {} of disk ({} of accumulators, {} of outputs), but the data disk \
-                 at {} has {} free: use fewer pixels or bins, or free space",
-                human_bytes(needs.disk_bytes()),
+                "the store needs up to {} of disk for its accumulators (and the outputs up to {} more), but the data \
+                 disk at {} has {} free: use fewer pixels or bins, or free space",
                 human_bytes(needs.store_disk_bytes),
                 human_bytes(needs.output_disk_bytes),
                 data_dir.display(),
@@ -93,7 +95,10 @@ mod tests {
         let mut spec = JobSpec::default();
         (spec.settings.width, spec.settings.height) = (65536, 65536);
         let e = admit(&spec, &LIMITS, Path::new("/")).expect_err("refused");
-        assert!(e.contains("need up to 30.5 TiB of disk (18.8 TiB of accumulators"), "{e}");
+        assert!(
+            e.contains("the store needs up to 18.8 TiB of disk for its accumulators (and the outputs up to 11.8 TiB"),
+            "{e}"
+        );
         assert!(e.contains("finalisation needs 96.0 GiB"), "{e}");
     }
 }

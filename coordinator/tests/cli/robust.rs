@@ -46,7 +46,7 @@ fn a_million_bin_job_is_refused_at_submit_and_by_render_with_the_numbers() {
     assert_eq!(output.status.code(), Some(2), "{message}");
     assert!(message.contains("a unit needs 183.1 GiB of memory (4096-pixel tile × 1000000 bins"), "{message}");
     assert!(message.contains("over the per-unit budget of 1.0 GiB: use --tile 4"), "{message}");
-    assert!(message.contains("of disk"), "{message}");
+    // The disk clause depends on this machine's free space; the 65536 × 65536 test covers it.
     assert_eq!(client(port).jobs().expect("jobs").len(), 0, "a refused job is not stored");
     assert!(std::fs::read_dir(data.join("jobs")).expect("jobs dir").next().is_none());
 
@@ -72,7 +72,7 @@ fn a_65536_square_job_is_refused_with_the_disk_it_would_need() {
     eprintln!("lux submit: {:?}\n{message}", output.status);
     assert_eq!(output.status.code(), Some(2), "{message}");
     assert!(
-        message.contains("the store and outputs need up to 30.5 TiB of disk (18.8 TiB of accumulators"),
+        message.contains("the store needs up to 18.8 TiB of disk for its accumulators (and the outputs up to 11.8 TiB"),
         "{message}"
     );
     assert!(message.contains("free"), "{message}");
