@@ -283,3 +283,28 @@ fn a_second_owner_of_a_store_is_refused_and_a_killed_owner_never_blocks_a_restar
     eprintln!("next render held the lock {:.2} s after the SIGKILL", started.elapsed().as_secs_f64());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The same with real worker processes: a worker stating 1 MiB (`--memory-mib 1`)
+/// never takes a unit that needs 4.7 MiB, and the job waits, rendering
+/// nothing, until a worker with room (`--memory-mib 8`) takes it and finishes.
+#[test]
+fn a_worker_without_room_for_a_unit_never_takes_it() {
+    let dir = temp_dir("fit-processes");
+    let data = dir.join("data");
+    let port = free_port();
+    let _coordinator = start_coordinator(port, &data, &[]);
+    let job = crate::cluster::submit(
+        port,
+        &["--width", "48", "--height", "36", "--tile", "64", "--spp", "2", "--batch-spp", "1", "--bins", "60"],
+    );
+    let small = start_worker_with(port, &["--memory-mib", "1", "--max-backoff-s", "0.1"]);
+    std::thread::sleep(Duration::from_secs(2));
+    let s = status(port, &job);
+    assert_eq!((s["units_done"].as_u64(), s["phase"].as_str()), (Some(0), Some("rendering")), "{s}");
+    assert_eq!(metric(port, "lux_leases_granted_total "), 0.0, "the small worker was leased a unit it has no room for");
+    let _big = start_worker_with(port, &["--memory-mib", "8", "--max-backoff-s", "0.1"]);
+    wait_done(port, &job, Duration::from_secs(60));
+    assert_each_unit_merged_once(&data, &job, 2, 1);
+    drop(small);
+    let _ = std::fs::remove_dir_all(&dir);
+}
