@@ -32,7 +32,7 @@ fn metric(port: u16, line_prefix: &str) -> f64 {
         .unwrap_or_else(|| panic!("no {line_prefix} in /metrics:\n{text}"))
 }
 
-/// The 1 000 000-bin jobs of the issue: refused before anything is traced or
+/// Jobs of 1 000 000 bins (the documented maximum): refused before anything is traced or
 /// stored, with exit status 2 and the numbers; no job exists afterwards.
 #[test]
 fn a_million_bin_job_is_refused_at_submit_and_by_render_with_the_numbers() {
