@@ -46,6 +46,17 @@ pub fn render_local(
     assets: &dyn AssetResolver,
     options: &LocalOptions,
 ) -> anyhow::Result<LocalSummary> {
+    // Refused before anything is written, unless the store already has the job (a resume).
+    let resuming = options.data.join("jobs").join(crate::job::Job::id_of(spec)).exists();
+    if !resuming {
+        let limits = crate::state::admission::AdmissionLimits {
+            unit_memory_budget_bytes: CoordinatorConfig::default().unit_memory_budget_bytes,
+            shard_budget_bytes: crate::store::DEFAULT_SHARD_BUDGET_BYTES,
+        };
+        crate::state::admission::admit(spec, &limits, &options.data).map_err(crate::cli::Refused)?;
+    }
+    // Held for the whole render: a second render into this store is refused.
+    let _lock = crate::store::lock::StoreLock::acquire(&options.data, "lux render")?;
     let store =
         Store::open(&options.data).with_context(|| format!("opening the store at {}", options.data.display()))?;
     // The store keeps its own copy of each mesh, by hash, as a coordinator does.

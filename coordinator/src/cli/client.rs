@@ -16,7 +16,13 @@ pub fn submit(job: &JobArgs, given: &clap::ArgMatches, connect: &ConnectArgs) ->
             client.put_asset(&mesh.sha256, &bytes).map_err(|e| anyhow::anyhow!("uploading {}: {e}", mesh.file))?;
         }
     }
-    let status = client.submit(&prepared.spec).map_err(|e| anyhow::anyhow!("submitting the job: {e}"))?;
+    let status = client.submit(&prepared.spec).map_err(|e| match e {
+        // The coordinator's admission control (or its validation) refused the job.
+        lux_api::ClientError::Status { status: 422, message } => {
+            anyhow::Error::new(super::Refused(format!("the coordinator refused the job: {message}")))
+        }
+        e => anyhow::anyhow!("submitting the job: {e}"),
+    })?;
     println!("{}", status.id);
     Ok(())
 }

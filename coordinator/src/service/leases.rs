@@ -9,7 +9,7 @@ use axum::extract::rejection::JsonRejection;
 use axum::extract::{Path, State};
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
-use lux_api::wire::{HeartbeatReply, LeaseRequest};
+use lux_api::wire::{HeartbeatReply, LeaseFailure, LeaseRequest};
 use std::time::Instant;
 
 pub(super) async fn acquire(
@@ -17,7 +17,7 @@ pub(super) async fn acquire(
     body: Result<Json<serde_json::Value>, JsonRejection>,
 ) -> Result<Response, ApiError> {
     let request: LeaseRequest = typed_body(body, "LeaseRequest", "lease request")?;
-    Ok(match state.coordinator.lease(&request.worker, Instant::now())? {
+    Ok(match state.coordinator.lease_within(&request.worker, request.memory_bytes, Instant::now())? {
         Some(grant) => Json(grant).into_response(),
         None => StatusCode::NO_CONTENT.into_response(),
     })
@@ -33,4 +33,15 @@ pub(super) async fn heartbeat(
     _body: Bytes,
 ) -> Result<Json<HeartbeatReply>, ApiError> {
     Ok(Json(state.coordinator.heartbeat(&lease, Instant::now())?))
+}
+
+/// A worker gives its lease back because it cannot trace the unit.
+pub(super) async fn fail(
+    State(state): State<AppState>,
+    Path(lease): Path<String>,
+    body: Result<Json<serde_json::Value>, JsonRejection>,
+) -> Result<StatusCode, ApiError> {
+    let failure: LeaseFailure = typed_body(body, "LeaseFailure", "lease failure")?;
+    state.coordinator.lease_failed(&lease, &failure.reason)?;
+    Ok(StatusCode::NO_CONTENT)
 }

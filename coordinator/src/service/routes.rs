@@ -67,6 +67,7 @@ fn routes() -> Vec<Route> {
         at(Method::GET, "/v1/assets/{sha256}", assets::get),
         at(Method::POST, "/v1/leases", leases::acquire),
         at(Method::POST, "/v1/leases/{lease}/heartbeat", leases::heartbeat),
+        at(Method::POST, "/v1/leases/{lease}/fail", leases::fail),
     ]
 }
 

@@ -24,7 +24,7 @@ const FAST_WORKER: &[&str] = &["--max-backoff-s", "0.2"];
 
 /// `POST /v1/leases` as `worker`: the grant, or None on 204.
 fn lease(c: &Client, worker: &str) -> Option<LeaseGrant> {
-    let a = c.post_json("/v1/leases", &LeaseRequest { worker: worker.into() }).expect("lease request");
+    let a = c.post_json("/v1/leases", &LeaseRequest::named(worker)).expect("lease request");
     match a.status {
         200 => Some(serde_json::from_slice(&a.body).expect("grant json")),
         204 => None,
@@ -158,7 +158,11 @@ fn killed_stalled_and_late_workers_lose_nothing_and_merge_nothing_twice() {
     let dir = temp_dir("chaos");
     let data = dir.join("data");
     let port = free_port();
-    let _coordinator = start_coordinator(port, &data, &["--lease-ttl-s", "1"]);
+    // Kills are random, so two could land on workers re-tracing the unit the
+    // staller lost: that unit would be quarantined (a unit lost by 3 workers
+    // is one that kills them). This test is about losing nothing; the
+    // quarantine has its own (robust.rs).
+    let _coordinator = start_coordinator(port, &data, &["--lease-ttl-s", "1", "--quarantine-after", "8"]);
     let job = submit(port, BIGGER);
     let c = client(port);
 

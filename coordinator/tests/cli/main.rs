@@ -9,4 +9,5 @@ mod http;
 mod load;
 mod local_render;
 mod openapi_schema;
+mod robust;
 mod support;
