@@ -6,9 +6,13 @@
 //! against the same document from outside.
 
 use crate::support::{client, free_port, start_coordinator, temp_dir};
+use lux_common::filter::{MAX_FILTER_RADIUS_PX, PixelFilter};
 use lux_common::job::{JobSpec, MAX_TILE, MAX_UNITS};
 use lux_common::sampler::Sampler;
-use lux_common::scene::{CameraSpec, MAX_OBJECTS, MaterialSpec, ObjectSpec, SceneSpec, ShapeSpec, gilded_room_spec};
+use lux_common::scene::{
+    CameraSpec, FieldOfView, FovAxis, FsAssets, MAX_OBJECTS, MaterialSpec, MatrixRows, MeshRef, ObjectSpec, SceneSpec,
+    ShapeSpec, gilded_room_spec, sha256_hex,
+};
 use lux_common::settings::{
     MAX_ABS_T0_PS, MAX_BINS, MAX_DEPTH, MAX_DT_PS, MAX_IMAGE_EDGE, MAX_SIGMA_PS, MAX_SPP, RenderSettingsSpec,
 };
@@ -283,54 +287,421 @@ fn tagged<'a>(doc: &'a Value, one_of: &'a Value, tag: &str) -> &'a Value {
     found[0]
 }
 
+/// The names serde's error lists after "expected" (every variant of an
+/// enum, every field of a struct that denies unknown ones), so the list
+/// comes from the type itself.
+fn expected_names(error: &str) -> BTreeSet<String> {
+    let (_, expected) = error.split_once("expected").unwrap_or_else(|| panic!("no expected list: {error}"));
+    expected.split('`').skip(1).step_by(2).map(String::from).collect()
+}
+
+/// Every tag of a `type`-tagged enum, as serde refuses an unknown one.
+fn every_tag<T: serde::de::DeserializeOwned + std::fmt::Debug>() -> BTreeSet<String> {
+    let error = serde_json::from_value::<T>(json!({ "type": "no such variant" })).expect_err("an unknown tag");
+    expected_names(&error.to_string())
+}
+
+/// Every field of a struct (or struct variant) that denies unknown fields.
+fn every_field<T: serde::de::DeserializeOwned + std::fmt::Debug>(v: &Value) -> BTreeSet<String> {
+    let mut v = v.clone();
+    v["no such field"] = json!(1);
+    let error = serde_json::from_value::<T>(v).expect_err("an unknown field");
+    expected_names(&error.to_string())
+}
+
+/// Checks one schema against a value of `T` with every field set: the same
+/// properties, `required` the fields serde cannot do without, and unknown
+/// fields refused by both or by neither.
+fn check_object<T: serde::de::DeserializeOwned + std::fmt::Debug>(what: &str, s: &Value, v: &Value) {
+    assert_eq!(property_names(s), keys(v), "{what}: the schema's properties are the type's fields");
+    assert_eq!(s["type"], "object", "{what}: body.rs finds arrays by `type: object`");
+    // serde's `deny_unknown_fields` does not reach a unit variant of a
+    // tagged enum (the box filter): the schema says what serde does.
+    let mut extra = v.clone();
+    extra["no such field"] = json!(1);
+    let denies = serde_json::from_value::<T>(extra).is_err();
+    assert_eq!(
+        s["additionalProperties"] == json!(false),
+        denies,
+        "{what}: additionalProperties false iff serde denies unknown fields"
+    );
+    serde_json::from_value::<T>(v.clone()).unwrap_or_else(|e| panic!("{what}: {v}: {e}"));
+    let needed: BTreeSet<String> = keys(v)
+        .into_iter()
+        .filter(|k| {
+            let mut less = v.clone();
+            less.as_object_mut().expect("an object").remove(k);
+            serde_json::from_value::<T>(less).is_err()
+        })
+        .collect();
+    let required: BTreeSet<String> =
+        s["required"].as_array().expect("required").iter().map(|r| r.as_str().expect("name").into()).collect();
+    assert_eq!(required, needed, "{what}: required is what serde requires");
+}
+
+/// Checks a `oneOf` of `type`-tagged schemas against the enum `T`: one
+/// schema per variant (all of serde's tags), each checked as by `check_object`.
+fn check_tagged<T: serde::de::DeserializeOwned + std::fmt::Debug>(
+    doc: &Value,
+    what: &str,
+    one_of: &Value,
+    values: &[Value],
+) {
+    let tags: BTreeSet<String> = values.iter().map(|v| v["type"].as_str().expect("tagged").to_string()).collect();
+    assert_eq!(tags, every_tag::<T>(), "{what}: the test names every variant");
+    assert_eq!(one_of["oneOf"].as_array().expect("oneOf").len(), values.len(), "{what}: one schema per variant");
+    for v in values {
+        let tag = v["type"].as_str().expect("tagged");
+        check_object::<T>(&format!("{what} {tag}"), tagged(doc, one_of, tag), v);
+    }
+}
+
+/// A 4 × 4 matrix as rows, and its schema: four rows of four numbers.
+fn check_matrix_rows(doc: &Value, what: &str, s: &Value) {
+    let m = resolve(doc, s);
+    assert_eq!(m["type"], "array", "{what}");
+    assert!(same(&m["minItems"], &json!(4)) && same(&m["maxItems"], &json!(4)), "{what}: four rows");
+    let row = &m["items"];
+    assert_eq!(row["type"], "array", "{what}");
+    assert!(same(&row["minItems"], &json!(4)) && same(&row["maxItems"], &json!(4)), "{what}: four columns");
+    assert_eq!(row["items"]["type"], "number", "{what}");
+}
+
+const SHA: &str = "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad";
+
+fn rows() -> MatrixRows {
+    [[2.0, 0.0, 0.0, 1.0], [0.0, 2.0, 0.0, 0.0], [0.0, 0.0, 2.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
+}
+
+/// Every shape variant, every optional field set (so none is skipped when written).
+fn every_shape() -> Vec<ShapeSpec> {
+    vec![
+        ShapeSpec::Sphere { center: [0.0; 3], radius: 1.0 },
+        ShapeSpec::Quad { corner: [0.0; 3], edge_u: [1.0, 0.0, 0.0], edge_v: [0.0, 1.0, 0.0] },
+        ShapeSpec::Disk { to_world: rows() },
+        ShapeSpec::Cube { to_world: rows() },
+        ShapeSpec::Mesh {
+            file: MeshRef { file: "meshes/a.ply".into(), sha256: SHA.into() },
+            face_normals: true,
+            to_world: Some(rows()),
+        },
+    ]
+}
+
+fn every_material() -> Vec<MaterialSpec> {
+    vec![
+        MaterialSpec::Lambertian { albedo: [0.5; 3], one_sided: true },
+        MaterialSpec::Metal { albedo: [0.5; 3], fuzz: 0.1, one_sided: true },
+        MaterialSpec::Dielectric { ior: 1.5, ext_ior: Some(1.33) },
+        MaterialSpec::Emitter { radiance: [1.0; 3] },
+    ]
+}
+
+fn every_filter() -> Vec<PixelFilter> {
+    vec![PixelFilter::Box, PixelFilter::Tent { radius_px: 1.0 }, PixelFilter::Gaussian { stddev_px: 0.5 }]
+}
+
+fn to_values<T: serde::Serialize>(values: &[T]) -> Vec<Value> {
+    values.iter().map(|v| serde_json::to_value(v).expect("serialises")).collect()
+}
+
 #[test]
 fn scene_schema_lists_every_field() {
     let doc = doc();
-    let spec = SceneSpec {
-        camera: CameraSpec {
-            look_from: [0.0, 0.0, 1.0],
-            look_at: [0.0; 3],
-            up: [0.0, 1.0, 0.0],
-            vfov_deg: Some(40.0),
-            fov: None,
-            near_clip_m: None,
-            filter: Default::default(),
-        },
-        objects: vec![],
+    // Both fields of view, which validation refuses together; serde reads
+    // them, and the schema must name each.
+    let camera = CameraSpec {
+        look_from: [0.0, 0.0, 1.0],
+        look_at: [0.0; 3],
+        up: [0.0, 1.0, 0.0],
+        vfov_deg: Some(40.0),
+        fov: Some(FieldOfView { axis: FovAxis::Diagonal, deg: 40.0 }),
+        near_clip_m: Some(0.1),
+        filter: PixelFilter::Tent { radius_px: 1.0 },
     };
+    let object =
+        ObjectSpec { name: Some("n".into()), shape: every_shape()[0].clone(), material: every_material()[0].clone() };
+    let spec = SceneSpec { camera, objects: vec![object] };
     let scene = resolve(&doc, property(schema(&doc, "JobSpec"), "scene"));
     let v = serde_json::to_value(&spec).expect("scene serialises");
-    assert_eq!(property_names(scene), keys(&v));
-    assert_eq!(property_names(resolve(&doc, property(scene, "camera"))), keys(&v["camera"]));
+    check_object::<SceneSpec>("Scene", scene, &v);
+    assert_eq!(keys(&v), every_field::<SceneSpec>(&v));
+
+    let camera_schema = resolve(&doc, property(scene, "camera"));
+    check_object::<CameraSpec>("Camera", camera_schema, &v["camera"]);
+    assert_eq!(keys(&v["camera"]), every_field::<CameraSpec>(&v["camera"]), "the camera value sets every field");
+
+    let fov_schema = resolve(&doc, property(camera_schema, "fov"));
+    check_object::<FieldOfView>("FieldOfView", fov_schema, &v["camera"]["fov"]);
+    let axes = [FovAxis::X, FovAxis::Y, FovAxis::Diagonal, FovAxis::Smaller, FovAxis::Larger];
+    let axis_names: BTreeSet<String> =
+        axes.iter().map(|a| serde_json::to_value(a).expect("axis").as_str().expect("a string").into()).collect();
+    let refused = serde_json::from_value::<FovAxis>(json!("no such axis")).expect_err("an unknown axis");
+    assert_eq!(axis_names, expected_names(&refused.to_string()), "the test names every axis");
+    let documented: BTreeSet<String> = property(fov_schema, "axis")["enum"]
+        .as_array()
+        .expect("an enum")
+        .iter()
+        .map(|a| a.as_str().expect("a string").into())
+        .collect();
+    assert_eq!(documented, axis_names, "FieldOfView.axis");
+
+    check_tagged::<PixelFilter>(&doc, "filter", property(camera_schema, "filter"), &to_values(&every_filter()));
 
     let object_schema = resolve(&doc, &property(scene, "objects")["items"]);
-    let shapes = [
-        ShapeSpec::Sphere { center: [0.0; 3], radius: 1.0 },
-        ShapeSpec::Quad { corner: [0.0; 3], edge_u: [1.0, 0.0, 0.0], edge_v: [0.0, 1.0, 0.0] },
-    ];
-    let materials = [
-        MaterialSpec::Lambertian { albedo: [0.5; 3], one_sided: false },
-        MaterialSpec::Metal { albedo: [0.5; 3], fuzz: 0.0, one_sided: false },
-        MaterialSpec::Dielectric { ior: 1.5, ext_ior: None },
-        MaterialSpec::Emitter { radiance: [1.0; 3] },
-    ];
-    for (key, variants) in [
-        ("shape", shapes.iter().map(|s| serde_json::to_value(s).expect("shape")).collect::<Vec<_>>()),
-        ("material", materials.iter().map(|m| serde_json::to_value(m).expect("material")).collect()),
-    ] {
-        let one_of = property(object_schema, key);
-        assert_eq!(one_of["oneOf"].as_array().expect("oneOf").len(), variants.len(), "{key}: one schema per variant");
-        for v in variants {
-            let tag = v["type"].as_str().expect("tagged");
-            let s = tagged(&doc, one_of, tag);
-            assert_eq!(property_names(s), keys(&v), "{key} {tag}");
-            let required: BTreeSet<String> =
-                s["required"].as_array().expect("required").iter().map(|r| r.as_str().expect("name").into()).collect();
-            assert_eq!(required, keys(&v), "{key} {tag}: every field is required");
+    check_object::<ObjectSpec>("SceneObject", object_schema, &v["objects"][0]);
+    assert_eq!(keys(&v["objects"][0]), every_field::<ObjectSpec>(&v["objects"][0]));
+    let shapes = property(object_schema, "shape");
+    let materials = property(object_schema, "material");
+    check_tagged::<ShapeSpec>(&doc, "shape", shapes, &to_values(&every_shape()));
+    check_tagged::<MaterialSpec>(&doc, "material", materials, &to_values(&every_material()));
+    // Where serde lists a variant's fields (a flattened one it cannot), the value sets each.
+    for v in to_values(&every_shape()).iter().filter(|v| v["type"] != "mesh") {
+        let mut fields = every_field::<ShapeSpec>(v);
+        fields.insert("type".into());
+        assert_eq!(keys(v), fields, "{v}");
+    }
+    for v in to_values(&every_material()) {
+        let mut fields = every_field::<MaterialSpec>(&v);
+        fields.insert("type".into());
+        assert_eq!(keys(&v), fields, "{v}");
+    }
+    for v in to_values(&every_filter()).iter().filter(|v| v["type"] != "box") {
+        let mut fields = every_field::<PixelFilter>(v);
+        fields.insert("type".into());
+        assert_eq!(keys(v), fields, "{v}");
+    }
+    // The mesh's own fields besides MeshRef's (flattened into it).
+    let mesh_ref = serde_json::to_value(MeshRef { file: "a.obj".into(), sha256: SHA.into() }).expect("MeshRef");
+    assert_eq!(keys(&mesh_ref), every_field::<MeshRef>(&mesh_ref));
+    assert!(property_names(tagged(&doc, shapes, "mesh")).is_superset(&keys(&mesh_ref)));
+
+    for tag in ["disk", "cube"] {
+        check_matrix_rows(&doc, tag, property(tagged(&doc, shapes, tag), "to_world"));
+    }
+    check_matrix_rows(&doc, "mesh", property(tagged(&doc, shapes, "mesh"), "to_world"));
+    // Rows, as serde writes them: `rows()[0]` is the first row.
+    assert_eq!(v_of(&every_shape()[2])["to_world"][0], json!(rows()[0]));
+}
+
+fn v_of<T: serde::Serialize>(v: &T) -> Value {
+    serde_json::to_value(v).expect("serialises")
+}
+
+/// A valid scene with a sphere, a quad, a disk and a cube, each material
+/// once; the bound tests change one field of it at a time.
+fn base_scene() -> Value {
+    json!({
+        "camera": { "look_from": [0.0, 0.0, 5.0], "look_at": [0.0, 0.0, 0.0], "up": [0.0, 1.0, 0.0], "vfov_deg": 40.0 },
+        "objects": [
+            { "shape": { "type": "sphere", "center": [0.0, 0.0, 0.0], "radius": 1.0 },
+              "material": { "type": "lambertian", "albedo": [0.5, 0.5, 0.5] } },
+            { "shape": { "type": "quad", "corner": [0.0, 0.0, 0.0], "edge_u": [1.0, 0.0, 0.0], "edge_v": [0.0, 1.0, 0.0] },
+              "material": { "type": "metal", "albedo": [0.5, 0.5, 0.5], "fuzz": 0.1 } },
+            { "shape": { "type": "disk", "to_world": rows() },
+              "material": { "type": "dielectric", "ior": 1.5 } },
+            { "shape": { "type": "cube", "to_world": rows() },
+              "material": { "type": "emitter", "radiance": [1.0, 1.0, 1.0] } }
+        ]
+    })
+}
+
+/// Validation's verdict on `base_scene()` with `value` at the JSON pointer `at`.
+fn scene_accepts(base: &Value, at: &str, value: Value) -> bool {
+    let mut scene = base.clone();
+    let (parent, field) = at.rsplit_once('/').expect("a pointer");
+    match scene.pointer_mut(parent).expect("the parent exists") {
+        Value::Array(a) => a[field.parse::<usize>().expect("an index")] = value,
+        parent => parent[field] = value,
+    }
+    serde_json::from_value::<SceneSpec>(scene).is_ok_and(|s| s.validate().is_ok())
+}
+
+/// As `check_bounds`, for a scene field that may be exclusive at either end
+/// or have no maximum (then the largest double is accepted).
+fn check_scene_bounds(
+    name: &str,
+    p: &Value,
+    (min, max): (f64, Option<f64>),
+    (exclusive_min, exclusive_max): (bool, bool),
+    accepts: impl Fn(Value) -> bool,
+) {
+    assert!(
+        same(&p["minimum"], &json!(min)),
+        "{name}: openapi.json minimum {} but validation uses {min}",
+        p["minimum"]
+    );
+    assert_eq!(p["exclusiveMinimum"].as_bool().unwrap_or(false), exclusive_min, "{name}: exclusiveMinimum");
+    assert_eq!(accepts(json!(min)), !exclusive_min, "{name}: validation at the minimum {min}");
+    let below = if min == 0.0 { -f64::MIN_POSITIVE } else { f64::from_bits(min.to_bits() - 1) };
+    assert!(!accepts(json!(below)), "{name}: validation accepts {below}");
+    assert_eq!(p["exclusiveMaximum"].as_bool().unwrap_or(false), exclusive_max, "{name}: exclusiveMaximum");
+    match max {
+        Some(max) => {
+            assert!(
+                same(&p["maximum"], &json!(max)),
+                "{name}: openapi.json maximum {} but validation uses {max}",
+                p["maximum"]
+            );
+            assert_eq!(accepts(json!(max)), !exclusive_max, "{name}: validation at the maximum {max}");
+            assert!(!accepts(json!(past(max))), "{name}: validation accepts {}", past(max));
+        }
+        None => {
+            assert!(p["maximum"].is_null(), "{name}: validation states no maximum");
+            assert!(accepts(json!(f64::MAX)), "{name}: validation refuses {}", f64::MAX);
         }
     }
-    let named = ObjectSpec { name: Some("n".into()), shape: shapes[0].clone(), material: materials[0].clone() };
-    assert_eq!(property_names(object_schema), keys(&serde_json::to_value(named).expect("object")));
+}
+
+#[test]
+fn scene_bounds_are_the_ones_validation_enforces() {
+    let doc = doc();
+    let base = base_scene();
+    assert!(scene_accepts(&base, "/objects/0/shape/radius", json!(1.0)), "the base scene is valid");
+    let with_fov = {
+        let mut s = base.clone();
+        let camera = s["camera"].as_object_mut().expect("camera");
+        camera.remove("vfov_deg");
+        camera.insert("fov".into(), json!({ "axis": "x", "deg": 40.0 }));
+        s
+    };
+    let camera = schema(&doc, "Camera");
+    let shapes = property(schema(&doc, "SceneObject"), "shape");
+    let materials = property(schema(&doc, "SceneObject"), "material");
+    let fov = resolve(&doc, property(camera, "fov"));
+    let filters = property(camera, "filter");
+    let r = MAX_FILTER_RADIUS_PX;
+    let cases: [(&str, &Value, &Value, (f64, Option<f64>), (bool, bool)); 12] = [
+        ("vfov_deg", property(camera, "vfov_deg"), &base, (0.0, Some(180.0)), (true, true)),
+        ("fov.deg", property(fov, "deg"), &with_fov, (0.0, Some(180.0)), (true, true)),
+        ("near_clip_m", property(camera, "near_clip_m"), &base, (0.0, None), (false, false)),
+        ("radius_px", property(tagged(&doc, filters, "tent"), "radius_px"), &base, (0.0, Some(r)), (true, false)),
+        (
+            "stddev_px",
+            property(tagged(&doc, filters, "gaussian"), "stddev_px"),
+            &base,
+            (0.0, Some(r / 4.0)),
+            (true, false),
+        ),
+        ("radius", property(tagged(&doc, shapes, "sphere"), "radius"), &base, (0.0, None), (true, false)),
+        (
+            "lambertian albedo",
+            &property(tagged(&doc, materials, "lambertian"), "albedo")["items"],
+            &base,
+            (0.0, Some(1.0)),
+            (false, false),
+        ),
+        (
+            "metal albedo",
+            &property(tagged(&doc, materials, "metal"), "albedo")["items"],
+            &base,
+            (0.0, Some(1.0)),
+            (false, false),
+        ),
+        ("fuzz", property(tagged(&doc, materials, "metal"), "fuzz"), &base, (0.0, Some(1.0)), (false, false)),
+        ("ior", property(tagged(&doc, materials, "dielectric"), "ior"), &base, (1.0, Some(10.0)), (false, false)),
+        (
+            "ext_ior",
+            property(tagged(&doc, materials, "dielectric"), "ext_ior"),
+            &base,
+            (1.0, Some(10.0)),
+            (false, false),
+        ),
+        (
+            "radiance",
+            &property(tagged(&doc, materials, "emitter"), "radiance")["items"],
+            &base,
+            (0.0, None),
+            (false, false),
+        ),
+    ];
+    let pointers = [
+        "/camera/vfov_deg",
+        "/camera/fov/deg",
+        "/camera/near_clip_m",
+        "/camera/filter",
+        "/camera/filter",
+        "/objects/0/shape/radius",
+        "/objects/0/material/albedo/1",
+        "/objects/1/material/albedo/1",
+        "/objects/1/material/fuzz",
+        "/objects/2/material/ior",
+        "/objects/2/material/ext_ior",
+        "/objects/3/material/radiance/1",
+    ];
+    for ((name, p, base, bounds, exclusive), at) in cases.into_iter().zip(pointers) {
+        check_scene_bounds(name, p, bounds, exclusive, |v| match name {
+            "radius_px" => scene_accepts(base, at, json!({ "type": "tent", "radius_px": v })),
+            "stddev_px" => scene_accepts(base, at, json!({ "type": "gaussian", "stddev_px": v })),
+            _ => scene_accepts(base, at, v),
+        });
+    }
+    let objects = property(schema(&doc, "Scene"), "objects");
+    assert!(same(&objects["minItems"], &json!(1)), "{objects}");
+    assert!(!scene_accepts(&base, "/objects", json!([])));
+
+    // The mesh's name and hash: the rules MeshRef::check applies.
+    let mesh = tagged(&doc, shapes, "mesh");
+    let sha = property(mesh, "sha256");
+    assert_eq!(sha["pattern"], "^[0-9a-f]{64}$");
+    let file = property(mesh, "file");
+    assert!(same(&file["minLength"], &json!(1)) && same(&file["maxLength"], &json!(1024)), "{file}");
+    let ok = |file: &str, sha256: &str| MeshRef { file: file.into(), sha256: sha256.into() }.check().is_ok();
+    assert!(ok("a.ply", SHA) && ok(&format!("{}.obj", "a".repeat(1020)), SHA));
+    assert!(!ok("", SHA) && !ok(&format!("{}.obj", "a".repeat(1021)), SHA), "1 to 1024 bytes");
+    assert!(!ok("a.ply", &SHA.to_uppercase()) && !ok("a.ply", &SHA[1..]), "64 lowercase hex digits");
+    let described = file["description"].as_str().expect("the path rules");
+    for rule in ["1024 bytes", "..", "NUL", ".obj", ".ply"] {
+        assert!(described.contains(rule), "Mesh.file: {rule}: {described}");
+    }
+    // A mesh job is refused today (validation has no way to read the file),
+    // and the schema says so.
+    let mut with_mesh = base.clone();
+    with_mesh["objects"][0]["shape"] = v_of(&every_shape()[4]);
+    let refused =
+        serde_json::from_value::<SceneSpec>(with_mesh).expect("serde reads it").validate().expect_err("a mesh");
+    assert!(refused.to_string().contains("no way to read mesh files"), "{refused}");
+    let scene_described = schema(&doc, "Scene")["description"].as_str().expect("description");
+    assert!(scene_described.contains("no way to read mesh files") && scene_described.contains("NoAssets"));
+}
+
+/// A scene field's `default` is what validation makes of the field absent.
+#[test]
+fn scene_defaults_are_what_absent_fields_mean() {
+    let doc = doc();
+    let validated =
+        |s: &Value| serde_json::from_value::<SceneSpec>(s.clone()).expect("serde").validate().expect("valid");
+    let base = base_scene();
+    let absent = validated(&base);
+    let camera = schema(&doc, "Camera");
+    let mut with = base.clone();
+    with["camera"]["near_clip_m"] = property(camera, "near_clip_m")["default"].clone();
+    assert_eq!(validated(&with).camera(1.5), absent.camera(1.5), "near_clip_m");
+    let mut with = base.clone();
+    with["camera"]["filter"] = property(camera, "filter")["default"].clone();
+    assert_eq!(validated(&with).pixel_filter(), absent.pixel_filter(), "filter");
+    let materials = property(schema(&doc, "SceneObject"), "material");
+    for (i, tag, field) in [(0, "lambertian", "one_sided"), (1, "metal", "one_sided"), (2, "dielectric", "ext_ior")] {
+        let mut with = base.clone();
+        with["objects"][i]["material"][field] = property(tagged(&doc, materials, tag), field)["default"].clone();
+        assert_eq!(validated(&with).objects(), absent.objects(), "{tag}.{field}");
+    }
+    // A mesh's defaults, read from a file through FsAssets.
+    let dir = temp_dir("openapi-mesh");
+    let obj = b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n";
+    std::fs::write(dir.join("t.obj"), obj).expect("mesh file");
+    let assets = FsAssets { root: dir.clone() };
+    let mesh = tagged(&doc, property(schema(&doc, "SceneObject"), "shape"), "mesh");
+    let mut absent = base.clone();
+    absent["objects"][0]["shape"] = json!({ "type": "mesh", "file": "t.obj", "sha256": sha256_hex(obj) });
+    let read = |s: &Value| serde_json::from_value::<SceneSpec>(s.clone()).expect("serde").validate_with(&assets);
+    let without = read(&absent).expect("a valid mesh scene");
+    for field in ["face_normals", "to_world"] {
+        let mut with = absent.clone();
+        with["objects"][0]["shape"][field] = property(mesh, field)["default"].clone();
+        assert_eq!(read(&with).expect("valid").objects(), without.objects(), "mesh.{field}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// The served document is this file, and the lease request's name bounds
