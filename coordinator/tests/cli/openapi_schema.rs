@@ -558,83 +558,81 @@ fn scene_bounds_are_the_ones_validation_enforces() {
     let doc = doc();
     let base = base_scene();
     assert!(scene_accepts(&base, "/objects/0/shape/radius", json!(1.0)), "the base scene is valid");
-    let with_fov = {
+    let with_camera = |change: &dyn Fn(&mut serde_json::Map<String, Value>)| {
         let mut s = base.clone();
-        let camera = s["camera"].as_object_mut().expect("camera");
-        camera.remove("vfov_deg");
-        camera.insert("fov".into(), json!({ "axis": "x", "deg": 40.0 }));
+        change(s["camera"].as_object_mut().expect("camera"));
         s
     };
+    let with_fov = with_camera(&|c| {
+        c.remove("vfov_deg");
+        c.insert("fov".into(), json!({ "axis": "x", "deg": 40.0 }));
+    });
+    let with_tent = with_camera(&|c| {
+        c.insert("filter".into(), json!({ "type": "tent", "radius_px": 1.0 }));
+    });
+    let with_gaussian = with_camera(&|c| {
+        c.insert("filter".into(), json!({ "type": "gaussian", "stddev_px": 0.5 }));
+    });
     let camera = schema(&doc, "Camera");
     let shapes = property(schema(&doc, "SceneObject"), "shape");
     let materials = property(schema(&doc, "SceneObject"), "material");
     let fov = resolve(&doc, property(camera, "fov"));
     let filters = property(camera, "filter");
+    let material = |tag: &str, field: &str| property(tagged(&doc, materials, tag), field);
     let r = MAX_FILTER_RADIUS_PX;
-    let cases: [(&str, &Value, &Value, (f64, Option<f64>), (bool, bool)); 12] = [
-        ("vfov_deg", property(camera, "vfov_deg"), &base, (0.0, Some(180.0)), (true, true)),
-        ("fov.deg", property(fov, "deg"), &with_fov, (0.0, Some(180.0)), (true, true)),
-        ("near_clip_m", property(camera, "near_clip_m"), &base, (0.0, None), (false, false)),
-        ("radius_px", property(tagged(&doc, filters, "tent"), "radius_px"), &base, (0.0, Some(r)), (true, false)),
+    // (where in the scene, its schema, the scene it goes in, (min, max), (exclusive min, exclusive max))
+    let cases = [
+        ("/camera/vfov_deg", property(camera, "vfov_deg"), &base, (0.0, Some(180.0)), (true, true)),
+        ("/camera/fov/deg", property(fov, "deg"), &with_fov, (0.0, Some(180.0)), (true, true)),
+        ("/camera/near_clip_m", property(camera, "near_clip_m"), &base, (0.0, None), (false, false)),
         (
-            "stddev_px",
+            "/camera/filter/radius_px",
+            property(tagged(&doc, filters, "tent"), "radius_px"),
+            &with_tent,
+            (0.0, Some(r)),
+            (true, false),
+        ),
+        (
+            "/camera/filter/stddev_px",
             property(tagged(&doc, filters, "gaussian"), "stddev_px"),
-            &base,
+            &with_gaussian,
             (0.0, Some(r / 4.0)),
             (true, false),
         ),
-        ("radius", property(tagged(&doc, shapes, "sphere"), "radius"), &base, (0.0, None), (true, false)),
         (
-            "lambertian albedo",
-            &property(tagged(&doc, materials, "lambertian"), "albedo")["items"],
+            "/objects/0/shape/radius",
+            property(tagged(&doc, shapes, "sphere"), "radius"),
+            &base,
+            (0.0, None),
+            (true, false),
+        ),
+        (
+            "/objects/0/material/albedo/1",
+            &material("lambertian", "albedo")["items"],
             &base,
             (0.0, Some(1.0)),
             (false, false),
         ),
         (
-            "metal albedo",
-            &property(tagged(&doc, materials, "metal"), "albedo")["items"],
+            "/objects/1/material/albedo/1",
+            &material("metal", "albedo")["items"],
             &base,
             (0.0, Some(1.0)),
             (false, false),
         ),
-        ("fuzz", property(tagged(&doc, materials, "metal"), "fuzz"), &base, (0.0, Some(1.0)), (false, false)),
-        ("ior", property(tagged(&doc, materials, "dielectric"), "ior"), &base, (1.0, Some(10.0)), (false, false)),
+        ("/objects/1/material/fuzz", material("metal", "fuzz"), &base, (0.0, Some(1.0)), (false, false)),
+        ("/objects/2/material/ior", material("dielectric", "ior"), &base, (1.0, Some(10.0)), (false, false)),
+        ("/objects/2/material/ext_ior", material("dielectric", "ext_ior"), &base, (1.0, Some(10.0)), (false, false)),
         (
-            "ext_ior",
-            property(tagged(&doc, materials, "dielectric"), "ext_ior"),
-            &base,
-            (1.0, Some(10.0)),
-            (false, false),
-        ),
-        (
-            "radiance",
-            &property(tagged(&doc, materials, "emitter"), "radiance")["items"],
+            "/objects/3/material/radiance/1",
+            &material("emitter", "radiance")["items"],
             &base,
             (0.0, None),
             (false, false),
         ),
     ];
-    let pointers = [
-        "/camera/vfov_deg",
-        "/camera/fov/deg",
-        "/camera/near_clip_m",
-        "/camera/filter",
-        "/camera/filter",
-        "/objects/0/shape/radius",
-        "/objects/0/material/albedo/1",
-        "/objects/1/material/albedo/1",
-        "/objects/1/material/fuzz",
-        "/objects/2/material/ior",
-        "/objects/2/material/ext_ior",
-        "/objects/3/material/radiance/1",
-    ];
-    for ((name, p, base, bounds, exclusive), at) in cases.into_iter().zip(pointers) {
-        check_scene_bounds(name, p, bounds, exclusive, |v| match name {
-            "radius_px" => scene_accepts(base, at, json!({ "type": "tent", "radius_px": v })),
-            "stddev_px" => scene_accepts(base, at, json!({ "type": "gaussian", "stddev_px": v })),
-            _ => scene_accepts(base, at, v),
-        });
+    for (at, p, base, bounds, exclusive) in cases {
+        check_scene_bounds(at, p, bounds, exclusive, |v| scene_accepts(base, at, v));
     }
     let objects = property(schema(&doc, "Scene"), "objects");
     assert!(same(&objects["minItems"], &json!(1)), "{objects}");
