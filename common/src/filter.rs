@@ -8,12 +8,12 @@ use glam::DVec2;
 use serde::{Deserialize, Serialize};
 
 /// A separable filter, its extent in pixels.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "type", rename_all = "lowercase", deny_unknown_fields)]
 pub enum PixelFilter {
-    /// Uniform over the pixel (radius 0.5).
-    #[default]
-    Box,
+    /// Uniform over the pixel (radius 0.5). A struct variant, not a unit
+    /// one, so serde refuses unknown fields beside its tag as it does for the others.
+    Box {},
     /// 1 − |x| / radius on (−radius, radius); Mitsuba's default radius is 1.
     Tent { radius_px: f64 },
     /// exp(−x² / 2σ²) less its value at 4σ, clamped at 0 beyond (Mitsuba's
@@ -24,15 +24,21 @@ pub enum PixelFilter {
 /// Largest accepted filter radius, pixels.
 pub const MAX_FILTER_RADIUS_PX: f64 = 16.0;
 
+impl Default for PixelFilter {
+    fn default() -> Self {
+        PixelFilter::Box {}
+    }
+}
+
 impl PixelFilter {
     pub fn is_box(&self) -> bool {
-        *self == PixelFilter::Box
+        *self == PixelFilter::Box {}
     }
 
     /// The filter's radius, pixels.
     pub fn radius_px(&self) -> f64 {
         match *self {
-            PixelFilter::Box => 0.5,
+            PixelFilter::Box {} => 0.5,
             PixelFilter::Tent { radius_px } => radius_px,
             PixelFilter::Gaussian { stddev_px } => 4.0 * stddev_px,
         }
@@ -56,7 +62,7 @@ impl PixelFilter {
 
     fn sample_1d(&self, u: f64) -> f64 {
         match *self {
-            PixelFilter::Box => u - 0.5,
+            PixelFilter::Box {} => u - 0.5,
             PixelFilter::Tent { radius_px: r } => {
                 if u < 0.5 {
                     r * ((2.0 * u).sqrt() - 1.0)
@@ -71,7 +77,7 @@ impl PixelFilter {
     /// The 1D filter's value (unnormalised), for tests.
     pub fn eval_1d(&self, x: f64) -> f64 {
         match *self {
-            PixelFilter::Box => f64::from(x.abs() <= 0.5),
+            PixelFilter::Box {} => f64::from(x.abs() <= 0.5),
             PixelFilter::Tent { radius_px: r } => (1.0 - x.abs() / r).max(0.0),
             PixelFilter::Gaussian { stddev_px: s } => {
                 let bias = (-(4.0 * s) * (4.0 * s) / (2.0 * s * s)).exp();

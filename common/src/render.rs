@@ -120,7 +120,7 @@ fn trace_pixel(
         let mut stream = SampleStream::of_pixel(&streams, sample);
         let jitter = stream.next_2d();
         let ray = match scene.pixel_filter() {
-            PixelFilter::Box => camera.ray((x as f64 + jitter.x) / w, (y as f64 + jitter.y) / h),
+            PixelFilter::Box {} => camera.ray((x as f64 + jitter.x) / w, (y as f64 + jitter.y) / h),
             filter => {
                 // The sample still belongs to pixel (x, y), wherever its offset lands.
                 let offset = filter.sample_offset(jitter);

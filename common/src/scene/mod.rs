@@ -212,7 +212,7 @@ pub fn gilded_room_spec() -> SceneSpec {
             vfov_deg: Some(40.0),
             fov: None,
             near_clip_m: None,
-            filter: PixelFilter::Box,
+            filter: PixelFilter::Box {},
         },
         objects: vec![
             sphere("floor", [0.0, -1000.0, 0.0], 1000.0, lambert(cream)),

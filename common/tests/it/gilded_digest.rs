@@ -2,8 +2,12 @@
 //!
 //! The acceleration structure must change no path: the closest hit is the
 //! closest hit and the shadow test the shadow test. A digest of every f64 of
-//! a small render (both estimators, Sobol) pins the output to the bits the
-//! linear scan produced before the BVH replaced it.
+//! a small render (both estimators, Sobol) pins the output, so any change to
+//! it is deliberate. The digests were first the linear scan's before the BVH
+//! replaced it (unchanged by the BVH); they changed once since, on purpose,
+//! when the Gaussian deposit moved to tabulated bin weights and Sobol values
+//! to the centres of their 2^-32 intervals (faster; the physics and
+//! estimator tests hold with unchanged tolerances).
 
 use crate::support::{full_frame, settings};
 use lux_common::estimator::Estimator;
@@ -22,7 +26,7 @@ fn digest(estimator: Estimator) -> u64 {
 fn gilded_room_histogram_is_unchanged() {
     assert_eq!(
         [digest(Estimator::Nee), digest(Estimator::Brute)],
-        [8_754_987_121_097_683_408, 3_125_457_747_943_237_859],
+        [7_017_409_594_556_873_204, 11_023_455_567_119_683_231],
         "the gilded room's render changed"
     );
 }

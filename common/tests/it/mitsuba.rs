@@ -146,7 +146,10 @@ fn sensor_film_filter_sampler_and_integrator() {
     assert_eq!((d.max_depth, d.russian_roulette_after), (Some(6), Some(2)));
     assert_eq!(loaded.warnings.len(), 1, "pixel_format is ignored with a warning");
     let c = &loaded.scene.camera;
-    assert_eq!((c.fov.map(|f| f.axis), c.near_clip_m, c.filter), (Some(FovAxis::Smaller), Some(0.1), PixelFilter::Box));
+    assert_eq!(
+        (c.fov.map(|f| f.axis), c.near_clip_m, c.filter),
+        (Some(FovAxis::Smaller), Some(0.1), PixelFilter::Box {})
+    );
     // A steady film without an rfilter gets Mitsuba's Gaussian; tent keeps its radius.
     let steady = |film: &str| {
         parse(&scene_xml("<shape type=\"sphere\"/>").replace("</sensor>", &format!("{film}</sensor>")), &[])

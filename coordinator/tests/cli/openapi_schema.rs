@@ -315,8 +315,8 @@ fn every_field<T: serde::de::DeserializeOwned + std::fmt::Debug>(v: &Value) -> B
 fn check_object<T: serde::de::DeserializeOwned + std::fmt::Debug>(what: &str, s: &Value, v: &Value) {
     assert_eq!(property_names(s), keys(v), "{what}: the schema's properties are the type's fields");
     assert_eq!(s["type"], "object", "{what}: body.rs finds arrays by `type: object`");
-    // serde's `deny_unknown_fields` does not reach a unit variant of a
-    // tagged enum (the box filter): the schema says what serde does.
+    // The schema says what serde does (a unit variant of a tagged enum
+    // would accept unknown fields; the box filter is `Box {}` for that).
     let mut extra = v.clone();
     extra["no such field"] = json!(1);
     let denies = serde_json::from_value::<T>(extra).is_err();
@@ -398,7 +398,7 @@ fn every_material() -> Vec<MaterialSpec> {
 }
 
 fn every_filter() -> Vec<PixelFilter> {
-    vec![PixelFilter::Box, PixelFilter::Tent { radius_px: 1.0 }, PixelFilter::Gaussian { stddev_px: 0.5 }]
+    vec![PixelFilter::Box {}, PixelFilter::Tent { radius_px: 1.0 }, PixelFilter::Gaussian { stddev_px: 0.5 }]
 }
 
 fn to_values<T: serde::Serialize>(values: &[T]) -> Vec<Value> {
@@ -652,15 +652,18 @@ fn scene_bounds_are_the_ones_validation_enforces() {
     for rule in ["1024 bytes", "..", "NUL", ".obj", ".ply"] {
         assert!(described.contains(rule), "Mesh.file: {rule}: {described}");
     }
-    // A mesh job is refused today (validation has no way to read the file),
-    // and the schema says so.
+    // A coordinator reads a job's meshes from its store by hash: a mesh not
+    // uploaded first is refused, naming the upload, and the schema says so.
     let mut with_mesh = base.clone();
     with_mesh["objects"][0]["shape"] = v_of(&every_shape()[4]);
-    let refused =
-        serde_json::from_value::<SceneSpec>(with_mesh).expect("serde reads it").validate().expect_err("a mesh");
-    assert!(refused.to_string().contains("no way to read mesh files"), "{refused}");
+    let empty_store = lux_coordinator::store::StoreAssets::of_root(&std::env::temp_dir().join("lux-no-such-store"));
+    let refused = serde_json::from_value::<SceneSpec>(with_mesh)
+        .expect("serde reads it")
+        .validate_with(&empty_store)
+        .expect_err("a mesh that was not uploaded");
+    assert!(refused.to_string().contains("PUT /v1/assets/"), "{refused}");
     let scene_described = schema(&doc, "Scene")["description"].as_str().expect("description");
-    assert!(scene_described.contains("no way to read mesh files") && scene_described.contains("NoAssets"));
+    assert!(scene_described.contains("PUT /v1/assets/"), "{scene_described}");
 }
 
 /// A scene field's `default` is what validation makes of the field absent.

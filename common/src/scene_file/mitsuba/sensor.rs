@@ -195,7 +195,7 @@ fn film(
 
 fn rfilter(ctx: &Ctx, mut obj: Obj) -> Result<PixelFilter, SceneFileError> {
     let f = match obj.plugin.as_str() {
-        "box" => PixelFilter::Box,
+        "box" => PixelFilter::Box {},
         "tent" => PixelFilter::Tent { radius_px: obj.float(ctx, "radius")?.unwrap_or(1.0) },
         "gaussian" => PixelFilter::Gaussian { stddev_px: obj.float(ctx, "stddev")?.unwrap_or(0.5) },
         other => {

@@ -187,7 +187,13 @@ fn oversized_bodies_are_413_on_every_route() {
     methods.sort();
     assert_eq!(
         methods,
-        ["POST /v1/jobs", "POST /v1/leases", "POST /v1/leases/{lease}/fail", "PUT /v1/jobs/{id}/units/{unit}"]
+        [
+            "POST /v1/jobs",
+            "POST /v1/leases",
+            "POST /v1/leases/{lease}/fail",
+            "PUT /v1/assets/{sha256}",
+            "PUT /v1/jobs/{id}/units/{unit}"
+        ]
     );
     for route in body_routes {
         let path = concrete(&route, &job);
