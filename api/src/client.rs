@@ -1,6 +1,8 @@
 //! The blocking HTTP client of the `/v1` API: raw answers for the worker's retry logic, typed calls for everything else.
 
-use crate::wire::{ErrorBody, HeartbeatReply, JobStatus, LeaseGrant, LeaseRequest, OutputList};
+use crate::wire::{
+    Deleted, ErrorBody, HeartbeatReply, JobStatus, LeaseGrant, LeaseRequest, OutputList, PriorityRequest,
+};
 use lux_common::job::JobSpec;
 use std::time::Duration;
 
@@ -51,6 +53,10 @@ impl Client {
 
     pub fn get(&self, path: &str) -> Result<Answer, ureq::Error> {
         Self::answer(self.auth(self.agent.get(format!("{}{path}", self.base))).call())
+    }
+
+    pub fn delete(&self, path: &str) -> Result<Answer, ureq::Error> {
+        Self::answer(self.auth(self.agent.delete(format!("{}{path}", self.base))).call())
     }
 
     pub fn put_bytes(&self, path: &str, bytes: &[u8]) -> Result<Answer, ureq::Error> {
@@ -105,6 +111,27 @@ impl Client {
     /// `POST /v1/jobs`: submits (or finds the same) job.
     pub fn submit(&self, spec: &JobSpec) -> Result<JobStatus, ClientError> {
         self.post_json("/v1/jobs", spec)?.json()
+    }
+
+    /// `POST /v1/jobs?priority=N`: submits (or finds the same) job; an
+    /// existing job takes the priority, and a cancelled or failed one restarts.
+    pub fn submit_at(&self, spec: &JobSpec, priority: i64) -> Result<JobStatus, ClientError> {
+        self.post_json(&format!("/v1/jobs?priority={priority}"), spec)?.json()
+    }
+
+    /// `POST /v1/jobs/{id}/restart`: a cancelled or failed job renders again.
+    pub fn restart(&self, id: &str) -> Result<JobStatus, ClientError> {
+        self.post_json(&format!("/v1/jobs/{id}/restart"), &serde_json::json!({}))?.json()
+    }
+
+    /// `POST /v1/jobs/{id}/priority`.
+    pub fn set_priority(&self, id: &str, priority: i64) -> Result<JobStatus, ClientError> {
+        self.post_json(&format!("/v1/jobs/{id}/priority"), &PriorityRequest { priority })?.json()
+    }
+
+    /// `DELETE /v1/jobs/{id}`: the job and its store are gone.
+    pub fn delete_job(&self, id: &str) -> Result<Deleted, ClientError> {
+        self.delete(&format!("/v1/jobs/{id}"))?.json()
     }
 
     /// `GET /v1/jobs/{id}`.

@@ -115,6 +115,9 @@ pub struct JobStatus {
     pub paused_reason: Option<String>,
     /// Workers this job no longer leases to, with the reason.
     pub blocked_workers: Vec<BlockedWorker>,
+    /// Lease order: higher first, submission order within a priority.
+    #[serde(default)]
+    pub priority: i64,
 }
 
 /// `POST /v1/leases/{lease}/heartbeat` answer.
@@ -129,4 +132,20 @@ pub struct HeartbeatReply {
 pub struct OutputList {
     /// Paths relative to the job's output directory, `/`-separated, sorted.
     pub files: Vec<String>,
+}
+
+/// `POST /v1/jobs/{id}/priority` body.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PriorityRequest {
+    /// Higher is leased first; jobs of equal priority go in submission order.
+    pub priority: i64,
+}
+
+/// `DELETE /v1/jobs/{id}` answer.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Deleted {
+    pub id: String,
+    /// Bytes the job's store (accumulators and outputs) held on the data disk.
+    pub freed_bytes: u64,
 }

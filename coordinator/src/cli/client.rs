@@ -1,13 +1,17 @@
-//! The client commands: `lux submit`, `status`, `wait`, `fetch`, `cancel`, `health`.
+//! The client commands: `lux submit`, `status`, `fetch`, `cancel`, `health`.
 
 use super::job_args::JobArgs;
 use lux_api::ConnectArgs;
-use lux_api::wire::Phase;
 use std::path::Path;
 
-pub fn submit(job: &JobArgs, connect: &ConnectArgs) -> anyhow::Result<()> {
+pub fn submit(job: &JobArgs, connect: &ConnectArgs, priority: Option<i64>) -> anyhow::Result<()> {
     let spec = job.to_spec()?;
-    let status = connect.client()?.submit(&spec).map_err(|e| anyhow::anyhow!("submitting the job: {e}"))?;
+    let client = connect.client()?;
+    let status = match priority {
+        Some(p) => client.submit_at(&spec, p),
+        None => client.submit(&spec),
+    }
+    .map_err(|e| anyhow::anyhow!("submitting the job: {e}"))?;
     println!("{}", status.id);
     Ok(())
 }
@@ -25,33 +29,6 @@ pub fn cancel(job: &str, connect: &ConnectArgs) -> anyhow::Result<()> {
 
 pub fn health(connect: &ConnectArgs) -> anyhow::Result<()> {
     connect.client()?.health().map_err(|e| anyhow::anyhow!("asking the coordinator for /healthz: {e}"))
-}
-
-/// Polls until the job is done; an error if it failed or was cancelled, or after `timeout_s`.
-pub fn wait(job: &str, connect: &ConnectArgs, timeout_s: Option<f64>) -> anyhow::Result<()> {
-    let client = connect.client()?;
-    let started = std::time::Instant::now();
-    let mut last = String::new();
-    loop {
-        let status = client.job(job)?;
-        let line = format!("{}: {}/{} units", status.phase, status.units_done, status.units_total);
-        if line != last {
-            eprintln!("{line}");
-            last = line;
-        }
-        match status.phase {
-            Phase::Done => return Ok(()),
-            Phase::Failed | Phase::Cancelled => {
-                let reason = status.error.unwrap_or_else(|| "no reason recorded".into());
-                anyhow::bail!("job {job} {}: {reason}", status.phase)
-            }
-            _ => {}
-        }
-        if timeout_s.is_some_and(|t| started.elapsed().as_secs_f64() > t) {
-            anyhow::bail!("job {job} not done after {:.0} s", started.elapsed().as_secs_f64());
-        }
-        std::thread::sleep(std::time::Duration::from_millis(200));
-    }
 }
 
 /// Downloads every output of a done job into `out`.

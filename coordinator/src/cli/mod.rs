@@ -1,13 +1,15 @@
 //! The `lux` command line: the subcommands and where each is handled.
 //!
 //! One file per group: [`render`] (the default), [`serve`], [`client`]
-//! (submit, status, wait, fetch, cancel, health), [`bench`]; the job flags
+//! (submit, status, fetch, cancel, health), [`jobs`] (jobs, wait, restart,
+//! delete, priority), [`bench`]; the job flags
 //! shared by render and submit are in [`job_args`]. Every default is taken
 //! from the type it configures.
 
 pub mod bench;
 pub mod client;
 pub mod job_args;
+pub mod jobs;
 pub mod render;
 pub mod serve;
 
@@ -32,12 +34,25 @@ enum Command {
     Render(render::RenderArgs),
     /// Run the coordinator service.
     Serve(serve::ServeArgs),
-    /// Submit a job to a coordinator; prints its id.
+    /// Submit a job to a coordinator; prints its id. Submitting a cancelled
+    /// or failed job again restarts it.
     Submit {
         #[command(flatten)]
         job: job_args::JobArgs,
         #[command(flatten)]
         client: ConnectArgs,
+        /// Lease order: higher first, submission order within a priority
+        /// (an existing job takes this priority).
+        #[arg(long, env = "LUX_PRIORITY", allow_negative_numbers = true)]
+        priority: Option<i64>,
+    },
+    /// List the coordinator's jobs in queue order.
+    Jobs {
+        #[command(flatten)]
+        client: ConnectArgs,
+        /// Print the JSON of GET /v1/jobs instead of the table.
+        #[arg(long)]
+        json: bool,
     },
     /// Print a job's status (JSON).
     Status {
@@ -45,7 +60,7 @@ enum Command {
         #[command(flatten)]
         client: ConnectArgs,
     },
-    /// Wait until a job is done (exit status 1 if it failed or was cancelled).
+    /// Wait until a job is done, with a progress bar on a terminal (exit status 1 if it failed or was cancelled).
     Wait {
         job: String,
         #[command(flatten)]
@@ -66,6 +81,26 @@ enum Command {
     /// Cancel a job.
     Cancel {
         job: String,
+        #[command(flatten)]
+        client: ConnectArgs,
+    },
+    /// Render a cancelled or failed job again, keeping the units merged so far.
+    Restart {
+        job: String,
+        #[command(flatten)]
+        client: ConnectArgs,
+    },
+    /// Delete a job and free its store (refused while it is finalizing).
+    Delete {
+        job: String,
+        #[command(flatten)]
+        client: ConnectArgs,
+    },
+    /// Change a job's priority (higher is leased first).
+    Priority {
+        job: String,
+        #[arg(allow_negative_numbers = true)]
+        priority: i64,
         #[command(flatten)]
         client: ConnectArgs,
     },
@@ -102,9 +137,13 @@ pub fn main() -> anyhow::Result<()> {
         Some(Command::Render(args)) => render::render(&args),
         None => render::render(&cli.render),
         Some(Command::Serve(args)) => serve::serve(&args),
-        Some(Command::Submit { job, client }) => client::submit(&job, &client),
+        Some(Command::Submit { job, client, priority }) => client::submit(&job, &client, priority),
+        Some(Command::Jobs { client, json }) => jobs::list(&client, json),
+        Some(Command::Restart { job, client }) => jobs::restart(&job, &client),
+        Some(Command::Delete { job, client }) => jobs::delete(&job, &client),
+        Some(Command::Priority { job, priority, client }) => jobs::priority(&job, priority, &client),
         Some(Command::Status { job, client }) => client::status(&job, &client),
-        Some(Command::Wait { job, client, timeout_s }) => client::wait(&job, &client, timeout_s),
+        Some(Command::Wait { job, client, timeout_s }) => jobs::wait(&job, &client, timeout_s),
         Some(Command::Fetch { job, client, out }) => client::fetch(&job, &client, &out),
         Some(Command::Cancel { job, client }) => client::cancel(&job, &client),
         Some(Command::Worker(args)) => run_worker(&args),

@@ -1,22 +1,36 @@
-//! `/v1/jobs`: submit, list, status, spec, cancel and the early preview.
+//! `/v1/jobs`: submit, list, status, spec, cancel, restart, priority, delete and the early preview.
 
 use super::error::{ApiError, json_body};
 use super::{AppState, blocking};
 use crate::job::JobSpec;
 use axum::Json;
 use axum::extract::rejection::JsonRejection;
-use axum::extract::{Path, State};
+use axum::extract::{Path, Query, State};
 use axum::http::{StatusCode, header};
 use axum::response::{IntoResponse, Response};
-use lux_api::wire::JobStatus;
+use lux_api::wire::{Deleted, JobStatus, PriorityRequest};
+
+/// `POST /v1/jobs?priority=N`: the priority is not part of the spec, so it
+/// changes neither the job's id nor what a re-submission finds.
+#[derive(Debug, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct SubmitQuery {
+    priority: Option<i64>,
+}
 
 pub(super) async fn create(
     State(state): State<AppState>,
+    query: Result<Query<SubmitQuery>, axum::extract::rejection::QueryRejection>,
     body: Result<Json<JobSpec>, JsonRejection>,
 ) -> Result<Response, ApiError> {
+    let Query(query) = query.map_err(|e| ApiError::BadRequest(e.body_text()))?;
     let spec = json_body(body)?;
     let coordinator = state.coordinator.clone();
-    let (entry, created) = blocking(move || Ok(coordinator.submit(&spec)?)).await?;
+    let submitted = blocking(move || Ok(coordinator.submit_with(&spec, query.priority)?)).await?;
+    let (entry, created) = (submitted.entry, submitted.created);
+    if let Some(job) = submitted.finalize {
+        super::spawn_finalize(job, state.coordinator.config().exr_precision);
+    }
     let status = if created { StatusCode::CREATED } else { StatusCode::OK };
     let location = format!("/v1/jobs/{}", entry.store.job.id);
     Ok((status, [(header::LOCATION, location)], Json(state.coordinator.status_of(&entry))).into_response())
@@ -36,6 +50,33 @@ pub(super) async fn spec(State(state): State<AppState>, Path(id): Path<String>) 
 
 pub(super) async fn cancel(State(state): State<AppState>, Path(id): Path<String>) -> Result<Json<JobStatus>, ApiError> {
     Ok(Json(state.coordinator.cancel(&id)?))
+}
+
+pub(super) async fn restart(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<JobStatus>, ApiError> {
+    let coordinator = state.coordinator.clone();
+    let (status, finalize) = blocking(move || Ok(coordinator.restart(&id)?)).await?;
+    if let Some(job) = finalize {
+        super::spawn_finalize(job, state.coordinator.config().exr_precision);
+    }
+    Ok(Json(status))
+}
+
+pub(super) async fn priority(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    body: Result<Json<PriorityRequest>, JsonRejection>,
+) -> Result<Json<JobStatus>, ApiError> {
+    let PriorityRequest { priority } = json_body(body)?;
+    let coordinator = state.coordinator.clone();
+    Ok(Json(blocking(move || Ok(coordinator.set_priority(&id, priority)?)).await?))
+}
+
+pub(super) async fn delete(State(state): State<AppState>, Path(id): Path<String>) -> Result<Json<Deleted>, ApiError> {
+    let coordinator = state.coordinator.clone();
+    Ok(Json(blocking(move || Ok(coordinator.delete(&id)?)).await?))
 }
 
 pub(super) async fn preview(State(state): State<AppState>, Path(id): Path<String>) -> Result<Response, ApiError> {

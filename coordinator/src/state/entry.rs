@@ -73,6 +73,7 @@ impl JobEntry {
             error: state.error.clone(),
             paused_reason: state.paused.as_ref().map(|(reason, _)| reason.clone()),
             blocked_workers: Vec::new(),
+            priority: self.store.priority(),
         }
     }
 
@@ -185,4 +186,44 @@ impl JobEntry {
         }
         Ok(())
     }
+
+    /// A cancelled or failed job renders again, keeping every merged unit
+    /// (a failed job is complete, so the caller finalises it again).
+    /// Any other phase is refused with the reason.
+    pub fn restart(&self) -> Result<(), RestartError> {
+        let mut state = self.state.lock().expect("lock");
+        match state.phase {
+            Phase::Cancelled | Phase::Failed => {
+                self.store.uncancel().map_err(RestartError::Store)?;
+                state.phase = Phase::Rendering;
+                state.error = None;
+                state.paused = None;
+                Ok(())
+            }
+            phase => Err(RestartError::Phase(phase)),
+        }
+    }
+
+    /// Stops the job for good before its store is deleted: no more leases,
+    /// and no upload can start its finalisation. Refused (with the phase)
+    /// while finalising, when a writer is using the store.
+    pub fn begin_delete(&self) -> Result<(), Phase> {
+        let mut state = self.state.lock().expect("lock");
+        match state.phase {
+            Phase::Finalizing => Err(Phase::Finalizing),
+            _ => {
+                state.phase = Phase::Cancelled;
+                state.paused = None;
+                Ok(())
+            }
+        }
+    }
+}
+
+/// Why a restart did not happen.
+#[derive(Debug)]
+pub enum RestartError {
+    /// Only cancelled and failed jobs restart; this is the job's phase.
+    Phase(Phase),
+    Store(StoreError),
 }

@@ -8,10 +8,12 @@
 mod counters;
 pub mod entry;
 pub mod leases;
+mod manage;
 pub mod registry;
 
 pub use counters::Counters;
 pub use entry::{JobEntry, PAUSE_PROBE_INTERVAL};
+pub use manage::Submitted;
 pub use registry::Registry;
 
 use crate::finalize::{ExrPrecision, preview_png};

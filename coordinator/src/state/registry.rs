@@ -19,12 +19,17 @@ impl Registry {
         for id in store.job_ids()? {
             jobs.push(Arc::new(JobEntry::new(store.open_job(&id)?)));
         }
-        jobs.sort_by_key(|j| (j.store.created_unix_ms, j.store.queue_seq, j.store.job.id.clone()));
+        sort_queue(&mut jobs);
         Ok(Registry { store, jobs: RwLock::new(jobs) })
     }
 
     /// Creates a job, or returns the existing one with the same spec (`false`).
     pub fn create(&self, spec: &JobSpec) -> Result<(Arc<JobEntry>, bool), StoreError> {
+        self.create_with(spec, 0)
+    }
+
+    /// As [`Registry::create`], a new job starting at `priority`.
+    pub fn create_with(&self, spec: &JobSpec, priority: i64) -> Result<(Arc<JobEntry>, bool), StoreError> {
         let id = crate::job::Job::new(spec)?.id;
         if let Some(existing) = self.get(&id) {
             return Ok((existing, false));
@@ -34,8 +39,9 @@ impl Registry {
             return Ok((existing.clone(), false));
         }
         let seq = jobs.iter().map(|j| j.store.queue_seq).max().map_or(1, |s| s + 1);
-        let entry = Arc::new(JobEntry::new(self.store.create_job_queued(spec, seq)?));
+        let entry = Arc::new(JobEntry::new(self.store.create_job_with(spec, seq, priority)?));
         jobs.push(entry.clone());
+        sort_queue(&mut jobs);
         Ok((entry, true))
     }
 
@@ -46,6 +52,27 @@ impl Registry {
     pub fn list(&self) -> Vec<Arc<JobEntry>> {
         self.jobs.read().expect("lock").clone()
     }
+
+    /// Puts the queue back in order after a priority changed.
+    pub fn reorder(&self) {
+        sort_queue(&mut self.jobs.write().expect("lock"));
+    }
+
+    /// Takes a job out of the queue (its store is deleted by the caller).
+    pub fn remove(&self, id: &str) -> Option<Arc<JobEntry>> {
+        let mut jobs = self.jobs.write().expect("lock");
+        let at = jobs.iter().position(|j| j.store.job.id == id)?;
+        Some(jobs.remove(at))
+    }
+}
+
+/// Lease order: higher priority first, then submission order (creation
+/// time, then the recorded queue position), all of it read from the job
+/// records, so a restart of the coordinator or of a job keeps it.
+fn sort_queue(jobs: &mut [Arc<JobEntry>]) {
+    jobs.sort_by_key(|j| {
+        (std::cmp::Reverse(j.store.priority()), j.store.created_unix_ms, j.store.queue_seq, j.store.job.id.clone())
+    });
 }
 
 #[cfg(test)]

@@ -26,12 +26,16 @@ pub struct JobStore {
     pub created_unix_ms: u64,
     /// Submission order among jobs created in the same millisecond.
     pub queue_seq: u64,
-    dir: PathBuf,
+    /// Lease order (see [`JobStore::set_priority`]).
+    pub(super) priority: std::sync::atomic::AtomicI64,
+    /// Set by [`JobStore::delete`]: a merge waiting for its tile lock stops.
+    pub(super) deleted: std::sync::atomic::AtomicBool,
+    pub(super) dir: PathBuf,
     shard_bins: u32,
     units: Vec<Unit>,
     done: Mutex<Done>,
     /// Serialises merges into the same tile's accumulators.
-    tile_locks: Vec<Mutex<()>>,
+    pub(super) tile_locks: Vec<Mutex<()>>,
 }
 
 /// Which units are merged, with a count and a low-water mark so progress
@@ -74,6 +78,8 @@ impl JobStore {
         let store = JobStore {
             created_unix_ms: record.created_unix_ms,
             queue_seq: record.queue_seq,
+            priority: record.priority.into(),
+            deleted: false.into(),
             shard_bins: record.shard_bins.clamp(1, job.settings.bins().count()),
             done: Mutex::new(Done::new(vec![false; units.len()])),
             tile_locks: (0..tiles).map(|_| Mutex::new(())).collect(),
@@ -215,6 +221,9 @@ impl JobStore {
         let tiles = self.job.tile_count() as usize;
         let tile = unit_index as usize % tiles;
         let _guard = self.tile_locks[tile].lock().expect("lock");
+        if self.deleted.load(std::sync::atomic::Ordering::SeqCst) {
+            return Err(StoreError::UnknownJob(self.job.id.clone()));
+        }
         let stride = decoded.pixel_stride();
         let mut merged_any = false;
         for shard in 0..self.shard_count() {

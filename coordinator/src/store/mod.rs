@@ -16,10 +16,12 @@
 mod accumulator;
 mod files;
 mod job_store;
+mod manage;
 
 pub use accumulator::{Accumulator, AccumulatorError, AccumulatorHeader};
 pub use files::{atomic_write, is_disk_full, list_regular_files, replace_file};
 pub use job_store::{Ingest, JobStore};
+pub use manage::disk_bytes;
 
 use crate::job::{Job, JobError, JobSpec};
 use files::io;
@@ -89,6 +91,10 @@ struct JobRecord {
     /// registry's submission order, so a restart keeps the order).
     #[serde(default)]
     pub(crate) queue_seq: u64,
+    /// Lease order: higher first, submission order within a priority. The
+    /// one field rewritten after creation (records before it read as 0).
+    #[serde(default)]
+    pub(crate) priority: i64,
 }
 
 /// The data directory.
@@ -121,6 +127,12 @@ impl Store {
 
     /// As [`Store::create_job`], recording the job's place in the queue.
     pub fn create_job_queued(&self, spec: &JobSpec, queue_seq: u64) -> Result<JobStore, StoreError> {
+        self.create_job_with(spec, queue_seq, 0)
+    }
+
+    /// As [`Store::create_job_queued`], with the priority a new job starts at
+    /// (an existing job keeps its own).
+    pub fn create_job_with(&self, spec: &JobSpec, queue_seq: u64, priority: i64) -> Result<JobStore, StoreError> {
         let job = Job::new(spec)?;
         let dir = self.job_dir(&job.id);
         let record_path = dir.join("job.json");
@@ -129,7 +141,7 @@ impl Store {
             let shard_bins = (self.shard_budget_bytes / per_bin).clamp(1, job.settings.bins().count() as u64) as u32;
             let created_unix_ms =
                 std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_millis() as u64);
-            let record = JobRecord { spec: spec.clone(), shard_bins, created_unix_ms, queue_seq };
+            let record = JobRecord { spec: spec.clone(), shard_bins, created_unix_ms, queue_seq, priority };
             atomic_write(&record_path, &serde_json::to_vec_pretty(&record).expect("a record serialises"))?;
         }
         JobStore::open(dir)

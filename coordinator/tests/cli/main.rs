@@ -5,6 +5,7 @@ mod deploy;
 mod faults;
 mod hostile;
 mod http;
+mod jobs;
 mod load;
 mod local_render;
 mod support;

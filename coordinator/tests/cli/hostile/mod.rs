@@ -151,9 +151,9 @@ fn every_route_but_healthz_needs_the_token() {
     }
     assert_eq!(snapshot_dir(&s.data), before, "a request without the token changed the store");
     assert_eq!(routes.iter().filter(|r| r.public).map(|r| r.path).collect::<Vec<_>>(), ["/healthz"]);
-    // The right token gets past the check on every route (the cancel last).
+    // The right token gets past the check on every route (the cancel and the delete last).
     let mut with_token: Vec<&RouteInfo> = routes.iter().collect();
-    with_token.sort_by_key(|r| r.path.ends_with("/cancel"));
+    with_token.sort_by_key(|r| (r.method.as_str() == "DELETE", r.path.ends_with("/cancel")));
     for route in with_token {
         let path = concrete(route, &job);
         let a = raw(&s.base, &request(route.method.as_str(), &path, Some(&bearer()), "", b""));
@@ -185,7 +185,10 @@ fn oversized_bodies_are_413_on_every_route() {
     let body_routes = body_routes();
     let mut methods: Vec<String> = body_routes.iter().map(|r| format!("{} {}", r.method, r.path)).collect();
     methods.sort();
-    assert_eq!(methods, ["POST /v1/jobs", "POST /v1/leases", "PUT /v1/jobs/{id}/units/{unit}"]);
+    assert_eq!(
+        methods,
+        ["POST /v1/jobs", "POST /v1/jobs/{id}/priority", "POST /v1/leases", "PUT /v1/jobs/{id}/units/{unit}"]
+    );
     for route in body_routes {
         let path = concrete(&route, &job);
         // A JSON-looking body, so that the JSON routes buffer it whole.
