@@ -21,6 +21,7 @@ pub struct Job {
 impl Job {
     pub fn new(spec: &JobSpec) -> Result<Job, JobError> {
         let valid = spec.validate()?;
+        refuse_darkness(&valid.scene)?;
         let canonical = serde_json::to_vec(spec).expect("a job spec always serialises");
         let id = Sha256::digest(&canonical).iter().take(8).map(|b| format!("{b:02x}")).collect();
         Ok(Job {
@@ -40,6 +41,26 @@ impl Job {
     /// Number of tiles (units per batch).
     pub fn tile_count(&self) -> u32 {
         self.valid.tile_count()
+    }
+}
+
+/// A scene with no emitter of positive radiance renders only black frames:
+/// refused before any tracing, with the reason.
+fn refuse_darkness(scene: &Scene) -> Result<(), JobError> {
+    use lux_common::material::Material;
+    let lit = scene.lights().iter().any(|&i| match &scene.objects()[i as usize].material {
+        Material::Emitter { radiance } => radiance.max_element() > 0.0,
+        _ => false,
+    });
+    if lit {
+        Ok(())
+    } else {
+        Err(JobError::Scene(lux_common::scene::SceneError::Invalid {
+            path: "objects".into(),
+            reason: "no emitter with radiance > 0: every frame would be black (give an object the material \
+                     {\"type\": \"emitter\", \"radiance\": [r, g, b]})"
+                .into(),
+        }))
     }
 }
 

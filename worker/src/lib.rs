@@ -111,8 +111,12 @@ pub fn run(config: &WorkerConfig, stop: &AtomicBool) -> anyhow::Result<WorkerSta
             let finished = AtomicBool::new(false);
             std::thread::scope(|s| {
                 s.spawn(|| heartbeat(&client, &grant, &finished));
+                let started = std::time::Instant::now();
                 let traced = render_unit(&job.scene, &job.settings, &grant.unit);
                 finished.store(true, Ordering::Relaxed);
+                let paths = grant.unit.tile.pixel_count() as f64 * grant.unit.samples.count as f64;
+                let seconds = started.elapsed().as_secs_f64();
+                tracing::info!(seconds, paths_per_second = paths / seconds.max(1e-9), "unit traced");
                 traced
             })
         };

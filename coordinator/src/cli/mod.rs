@@ -21,6 +21,7 @@ use std::path::PathBuf;
 #[derive(Debug, Parser)]
 #[command(name = "lux", version, about = "Lux Aurumque: a transient path tracer. With no subcommand, `lux` renders.")]
 #[command(args_conflicts_with_subcommands = true, args_override_self = true)]
+#[command(after_help = LOG_HELP)]
 pub struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
@@ -28,11 +29,17 @@ pub struct Cli {
     render: render::RenderArgs,
 }
 
+/// The logging variable, which no flag shows.
+const LOG_HELP: &str = "Logging: LUX_LOG sets the level or a filter (error, warn, info, debug, trace, or e.g. \
+                        LUX_LOG=lux_coordinator=debug). Default: info for `lux serve` and `lux worker` (each job's \
+                        start, progress and end; each unit on a worker), warn otherwise.";
+
 #[derive(Debug, Subcommand)]
 enum Command {
     /// Render a job in this process (the default).
     Render(render::RenderArgs),
     /// Run the coordinator service.
+    #[command(after_help = LOG_HELP)]
     Serve(serve::ServeArgs),
     /// Submit a job to a coordinator; prints its id. Submitting a cancelled
     /// or failed job again restarts it.
@@ -105,6 +112,7 @@ enum Command {
         client: ConnectArgs,
     },
     /// Run a render worker (the same loop as `lux-worker`).
+    #[command(after_help = LOG_HELP)]
     Worker(WorkerArgs),
     /// Exit 0 if the coordinator answers /healthz, 1 otherwise (a container health check).
     Health {
@@ -126,13 +134,21 @@ enum BenchCommand {
 
 /// Parses the command line and runs it.
 pub fn main() -> anyhow::Result<()> {
+    let cli = Cli::parse();
+    // The services log each job's start, progress and end (and each unit,
+    // on a worker) at info; the one-process render has its own summary.
+    let default_level = match cli.command {
+        Some(Command::Serve(_) | Command::Worker(_)) => "info",
+        _ => "warn",
+    };
     tracing_subscriber::fmt()
-        .with_env_filter(tracing_subscriber::EnvFilter::try_from_env("LUX_LOG").unwrap_or_else(|_| "warn".into()))
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_env("LUX_LOG").unwrap_or_else(|_| default_level.into()),
+        )
         .with_writer(std::io::stderr)
         // Colour only for a person at a terminal: container logs and files get plain text.
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
-    let cli = Cli::parse();
     match cli.command {
         Some(Command::Render(args)) => render::render(&args),
         None => render::render(&cli.render),

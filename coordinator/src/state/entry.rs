@@ -81,6 +81,11 @@ impl JobEntry {
         let mut state = self.state.lock().expect("lock");
         state.merged_here += 1;
         state.first_merge.get_or_insert_with(Instant::now);
+        // A line per tenth of the job, so a log shows it moving without a line per unit.
+        let (done, total) = self.store.progress();
+        if total >= 10 && done * 10 / total != (done - 1) * 10 / total {
+            tracing::info!(job = %self.store.job.id, units_done = done, units_total = total, "job {} % merged", done * 100 / total);
+        }
     }
 
     /// The store could not write (disk full): stop leasing this job's units

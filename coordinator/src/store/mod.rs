@@ -1,7 +1,7 @@
 //! The data directory: jobs, their time-bin-sharded accumulators, atomic writes and recovery.
 //!
 //! ```text
-//! DATA/jobs/<id>/job.json                   the job record, written once
+//! DATA/jobs/<id>/job.json                   the job record (only its priority is rewritten)
 //! DATA/jobs/<id>/acc/s<shard>/t<tile>.acc   one accumulator per (shard, tile)
 //! DATA/jobs/<id>/cancelled                  present once cancelled
 //! ```

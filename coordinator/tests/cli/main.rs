@@ -3,6 +3,7 @@
 mod cluster;
 mod deploy;
 mod faults;
+mod feedback;
 mod hostile;
 mod http;
 mod jobs;

@@ -1,0 +1,125 @@
+//! What a new user is told: a dark scene refused with the reason, a resumed run's summary, the logging variable, the services' info logs.
+
+use crate::http::{TestServer, rejected};
+use crate::support::*;
+use lux_coordinator::service::ServerConfig;
+use std::io::{BufRead, BufReader};
+use std::process::Stdio;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+#[rustfmt::skip]
+const TINY: &[&str] = &["--width", "32", "--height", "32", "--tile", "16", "--spp", "10", "--batch-spp", "2", "--bins", "8", "--dt-ps", "500", "--no-video", "--quiet"];
+
+fn dark_scene() -> serde_json::Value {
+    serde_json::json!({
+        "camera": { "look_from": [0, 0.27, 0.85], "look_at": [0, 0.27, 0], "up": [0, 1, 0], "vfov_deg": 40 },
+        "objects": [
+            { "shape": { "type": "quad", "corner": [-1, 0, -1], "edge_u": [0, 0, 2], "edge_v": [2, 0, 0] },
+              "material": { "type": "lambertian", "albedo": [0.8, 0.8, 0.8] } },
+            { "shape": { "type": "sphere", "center": [0, 0.5, 0], "radius": 0.05 },
+              "material": { "type": "emitter", "radiance": [0, 0, 0] } }
+        ]
+    })
+}
+
+/// A scene whose only emitter is black renders 200 black frames: `lux
+/// render` and the API refuse it, saying why, and write nothing.
+#[test]
+fn a_scene_without_light_is_refused_with_the_reason() {
+    let dir = temp_dir("feedback-dark");
+    let scene = dir.join("dark.json");
+    std::fs::write(&scene, dark_scene().to_string()).expect("scene");
+    let out = dir.join("out");
+    let run = lux().args(TINY).arg("--scene").arg(&scene).arg("--out").arg(&out).output().expect("lux");
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(!run.status.success(), "{stderr}");
+    assert!(stderr.contains("no emitter with radiance > 0"), "{stderr}");
+    assert_eq!(count_files(&out, "png"), 0);
+    let s = TestServer::start("feedback-dark-http", ServerConfig::default());
+    rejected(&s, 422, "no emitter", || {
+        s.client(None).post_json("/v1/jobs", &serde_json::json!({ "scene": dark_scene() })).expect("send")
+    });
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Run again on a finished render, nothing is traced: the summary says so
+/// instead of "0.00 M camera paths/s".
+#[test]
+fn a_fully_resumed_run_reports_no_rate() {
+    let dir = temp_dir("feedback-resumed");
+    let out = dir.join("out");
+    let first = lux().args(TINY).arg("--out").arg(&out).output().expect("lux");
+    assert!(first.status.success());
+    assert!(String::from_utf8_lossy(&first.stderr).contains("M camera paths/s"));
+    let again = lux().args(TINY).arg("--out").arg(&out).output().expect("lux");
+    let stderr = String::from_utf8_lossy(&again.stderr);
+    assert!(again.status.success(), "{stderr}");
+    assert!(stderr.contains("nothing left to trace") && !stderr.contains("M camera paths/s"), "{stderr}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn help_documents_the_log_variable() {
+    for args in [&["--help"][..], &["serve", "--help"], &["worker", "--help"]] {
+        let help = lux().args(args).output().expect("lux --help");
+        assert!(String::from_utf8_lossy(&help.stdout).contains("LUX_LOG"), "lux {args:?}");
+    }
+}
+
+/// Collects a child's stderr lines.
+fn collect(child: &mut std::process::Child) -> Arc<Mutex<Vec<String>>> {
+    let lines = Arc::new(Mutex::new(Vec::new()));
+    let stderr = child.stderr.take().expect("stderr");
+    let sink = lines.clone();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            sink.lock().expect("lock").push(line);
+        }
+    });
+    lines
+}
+
+/// With LUX_LOG unset, the coordinator logs a job's start, its progress
+/// and its end, and the worker each unit with its job and rate.
+#[test]
+fn the_services_log_jobs_and_units_at_info() {
+    let dir = temp_dir("feedback-logs");
+    let port = free_port();
+    let mut coordinator = lux()
+        .env_remove("LUX_LOG")
+        .args(["serve", "--listen", &format!("127.0.0.1:{port}"), "--data"])
+        .arg(dir.join("data"))
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("coordinator");
+    let coordinator_log = collect(&mut coordinator);
+    let _coordinator = Proc(coordinator);
+    let up = std::time::Instant::now();
+    while client(port).health().is_err() {
+        assert!(up.elapsed() < Duration::from_secs(30), "coordinator did not start");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let mut worker = lux()
+        .env_remove("LUX_LOG")
+        .args(["worker", "--coordinator", &format!("http://127.0.0.1:{port}"), "--threads", "1"])
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("worker");
+    let worker_log = collect(&mut worker);
+    let _worker = Proc(worker);
+    let job = crate::cluster::submit(port, TINY);
+    wait_done(port, &job, Duration::from_secs(120));
+    let has = |log: &Arc<Mutex<Vec<String>>>, needles: &[&str]| {
+        log.lock().expect("lock").iter().any(|l| needles.iter().all(|n| l.contains(n)))
+    };
+    let waited = std::time::Instant::now();
+    while !has(&coordinator_log, &["job finalised"]) && waited.elapsed() < Duration::from_secs(10) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    for needles in [&["job submitted", &job][..], &["50 % merged", &job], &["job finalised", &job]] {
+        assert!(has(&coordinator_log, needles), "{needles:?} not in {:?}", coordinator_log.lock().expect("lock"));
+    }
+    assert!(has(&worker_log, &["unit traced", &job, "paths_per_second"]), "{:?}", worker_log.lock().expect("lock"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
