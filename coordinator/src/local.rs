@@ -22,6 +22,17 @@ pub struct LocalOptions {
     pub precision: ExrPrecision,
     pub video: bool,
     pub progress_bar: bool,
+    /// Set (by SIGINT) to stop after the unit in hand: the render returns
+    /// [`Interrupted`] with every traced unit merged.
+    pub stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
+}
+
+/// A render stopped by [`LocalOptions::stop`]; the store keeps what was merged.
+#[derive(Debug, thiserror::Error)]
+#[error("interrupted: {kept} of {total} units kept; run the same command again to resume")]
+pub struct Interrupted {
+    pub kept: usize,
+    pub total: usize,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -74,6 +85,9 @@ pub fn render_local(spec: &JobSpec, options: &LocalOptions) -> anyhow::Result<Lo
             Ok(())
         });
         for unit in &missing {
+            if options.stop.as_ref().is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed)) {
+                break;
+            }
             let hist = render_unit(&job.job.scene, &job.job.settings, unit)?;
             paths += unit.tile.pixel_count() as u64 * unit.samples.count;
             if sender.send((*unit, hist)).is_err() {
@@ -84,6 +98,10 @@ pub fn render_local(spec: &JobSpec, options: &LocalOptions) -> anyhow::Result<Lo
         ingester.join().map_err(|_| anyhow::anyhow!("the ingest thread panicked"))?
     })?;
     let render_seconds = started.elapsed().as_secs_f64();
+    if !job.is_complete() && options.stop.as_ref().is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed)) {
+        bar.abandon();
+        return Err(Interrupted { kept: job.progress().0, total }.into());
+    }
     bar.set_message("finalising");
     // A store already complete (a rerun after a crash in finalisation, or of
     // a finished render) has no upload left to complete it.

@@ -31,6 +31,14 @@ pub struct RenderArgs {
     pub quiet: bool,
 }
 
+/// A flag the first SIGINT or SIGTERM sets (the render stops after the unit
+/// in hand, keeping what it merged); a second one exits at once.
+fn interrupt_flag() -> anyhow::Result<std::sync::Arc<std::sync::atomic::AtomicBool>> {
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    lux_worker::install_signal_handlers(&stop).context("installing signal handlers")?;
+    Ok(stop)
+}
+
 /// Starts the global thread pool with `threads` workers, or all cores.
 pub(super) fn thread_pool(threads: Option<usize>) -> anyhow::Result<()> {
     if let Some(n) = threads {
@@ -48,6 +56,7 @@ pub fn render(args: &RenderArgs) -> anyhow::Result<()> {
         precision: if args.half { ExrPrecision::Half } else { ExrPrecision::Float },
         video: !args.no_video,
         progress_bar: !args.quiet && std::io::IsTerminal::is_terminal(&std::io::stderr()),
+        stop: Some(interrupt_flag()?),
     };
     let s = &spec.settings;
     eprintln!(
@@ -62,7 +71,14 @@ pub fn render(args: &RenderArgs) -> anyhow::Result<()> {
         s.sigma_ps,
         options.out.display()
     );
-    let summary = render_local(&spec, &options)?;
+    let summary = match render_local(&spec, &options) {
+        Err(e) if e.is::<crate::local::Interrupted>() => {
+            eprintln!("{e}");
+            // 128 + SIGINT, as a shell reports a process ended by Ctrl-C.
+            std::process::exit(130);
+        }
+        other => other?,
+    };
     let total = summary.render_seconds + summary.finalize_seconds;
     eprintln!(
         "job {} done in {total:.1} s (tracing {:.1} s, finalising {:.1} s)",
@@ -71,11 +87,19 @@ pub fn render(args: &RenderArgs) -> anyhow::Result<()> {
     if summary.units_resumed > 0 {
         eprintln!("  resumed: {} of {} units were already in the store", summary.units_resumed, summary.units_total);
     }
-    eprintln!(
-        "  {:.2} M camera paths/s, {} contributions dropped as non-finite",
-        summary.paths_per_second / 1e6,
-        summary.report.dropped_contributions
-    );
+    if summary.camera_paths_traced == 0 {
+        // A fully resumed run traced nothing: a rate would read "0.00 M".
+        eprintln!(
+            "  nothing left to trace; {} contributions dropped as non-finite",
+            summary.report.dropped_contributions
+        );
+    } else {
+        eprintln!(
+            "  {:.2} M camera paths/s, {} contributions dropped as non-finite",
+            summary.paths_per_second / 1e6,
+            summary.report.dropped_contributions
+        );
+    }
     if let Some(rss) = summary.peak_rss_bytes {
         eprintln!("  peak memory {:.0} MiB", rss as f64 / (1 << 20) as f64);
     }

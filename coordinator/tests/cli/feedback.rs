@@ -123,3 +123,34 @@ fn the_services_log_jobs_and_units_at_info() {
     assert!(has(&worker_log, &["unit traced", &job, "paths_per_second"]), "{:?}", worker_log.lock().expect("lock"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A real SIGINT mid-render: `lux render` says how many units it kept and
+/// how to resume, exits 130, and writes no outputs (resuming from the
+/// store is ARCHITECTURE.md invariant 3, tested in local_render.rs).
+#[test]
+fn ctrl_c_on_render_says_what_was_kept_and_exits_130() {
+    #[rustfmt::skip]
+    let flags: &[&str] = &["--width", "64", "--height", "48", "--tile", "16", "--spp", "400", "--batch-spp", "1", "--bins", "8", "--dt-ps", "500", "--threads", "1", "--no-video", "--quiet"];
+    let dir = temp_dir("feedback-sigint");
+    let out = dir.join("out");
+    let child = lux().args(flags).arg("--out").arg(&out).stderr(Stdio::piped()).spawn().expect("lux render");
+    let mut child = Proc(child);
+    // Wait until some unit is merged (an accumulator exists), then interrupt.
+    let started = std::time::Instant::now();
+    while count_files(&out.join(".lux-store"), "acc") == 0 {
+        assert!(started.elapsed() < Duration::from_secs(60), "no unit merged in 60 s");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let kill = std::process::Command::new("kill").args(["-INT", &child.0.id().to_string()]).status().expect("kill");
+    assert!(kill.success());
+    let output = child.0.wait().expect("exit");
+    let mut stderr = String::new();
+    std::io::Read::read_to_string(&mut child.0.stderr.take().expect("stderr"), &mut stderr).expect("stderr");
+    assert_eq!(output.code(), Some(130), "{stderr}");
+    let line = stderr.lines().find(|l| l.starts_with("interrupted: ")).unwrap_or_else(|| panic!("{stderr}"));
+    assert!(line.ends_with(" of 4800 units kept; run the same command again to resume"), "{line}");
+    let kept: usize = line["interrupted: ".len()..].split(' ').next().expect("n").parse().expect("a count");
+    assert!(kept > 0 && kept < 4800, "{line}");
+    assert_eq!(count_files(&out, "png"), 0, "an interrupted render writes no outputs");
+    let _ = std::fs::remove_dir_all(&dir);
+}
