@@ -31,8 +31,18 @@ pub fn health(connect: &ConnectArgs) -> anyhow::Result<()> {
     connect.client()?.health().map_err(|e| anyhow::anyhow!("asking the coordinator for /healthz: {e}"))
 }
 
-/// Downloads every output of a done job into `out`.
-pub fn fetch(job: &str, connect: &ConnectArgs, out: &Path) -> anyhow::Result<()> {
+/// Downloads every output of a done job into `out`, which must not hold
+/// another render's outputs unless `force`.
+pub fn fetch(job: &str, connect: &ConnectArgs, out: &Path, force: bool) -> anyhow::Result<()> {
+    if !force {
+        if let Some(other) = other_render(out, job) {
+            anyhow::bail!(
+                "{} holds the outputs of another render ({other}); choose another --out, or pass --force to replace \
+                 them",
+                out.display()
+            );
+        }
+    }
     let client = connect.client()?;
     let files = client.outputs(job)?.files;
     for f in &files {
@@ -41,4 +51,23 @@ pub fn fetch(job: &str, connect: &ConnectArgs, out: &Path) -> anyhow::Result<()>
     }
     eprintln!("fetched {} files into {}", files.len(), out.display());
     Ok(())
+}
+
+/// What else `out` holds: the job its render.json names if not `job`, or
+/// frames and EXR files with no render.json (an unfinished render).
+fn other_render(out: &Path, job: &str) -> Option<String> {
+    match std::fs::read(out.join("render.json")) {
+        Ok(bytes) => {
+            let record: serde_json::Value = serde_json::from_slice(&bytes).unwrap_or_default();
+            match record["job_id"].as_str() {
+                Some(id) if id == job => None,
+                Some(id) => Some(format!("job {id}")),
+                None => Some("a render.json of no job".into()),
+            }
+        }
+        Err(_) => ["frames", "exr", ".lux-store"]
+            .iter()
+            .find(|d| out.join(d).exists())
+            .map(|d| format!("{d}/ without a render.json")),
+    }
 }

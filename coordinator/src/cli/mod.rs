@@ -84,6 +84,9 @@ enum Command {
         /// Output directory.
         #[arg(long, env = "LUX_OUT", default_value = "out")]
         out: PathBuf,
+        /// Replace the outputs of another render in OUT.
+        #[arg(long)]
+        force: bool,
     },
     /// Cancel a job.
     Cancel {
@@ -160,7 +163,7 @@ pub fn main() -> anyhow::Result<()> {
         Some(Command::Priority { job, priority, client }) => jobs::priority(&job, priority, &client),
         Some(Command::Status { job, client }) => client::status(&job, &client),
         Some(Command::Wait { job, client, timeout_s }) => jobs::wait(&job, &client, timeout_s),
-        Some(Command::Fetch { job, client, out }) => client::fetch(&job, &client, &out),
+        Some(Command::Fetch { job, client, out, force }) => client::fetch(&job, &client, &out, force),
         Some(Command::Cancel { job, client }) => client::cancel(&job, &client),
         Some(Command::Worker(args)) => run_worker(&args),
         Some(Command::Health { client }) => client::health(&client),

@@ -29,7 +29,8 @@ pub fn write_render_record(
         "exposure": report.exposure,
         "steady_exposure": report.steady_exposure,
         "energy_curve": report.energy_curve,
-        "video": report.video,
+        // Relative to the output folder, which may be fetched elsewhere.
+        "video": report.video.as_deref().map(|v| v.strip_prefix(out).unwrap_or(v)),
     });
     if let (Some(map), serde_json::Value::Object(more)) = (record.as_object_mut(), extra) {
         map.extend(more);

@@ -154,3 +154,62 @@ fn ctrl_c_on_render_says_what_was_kept_and_exits_130() {
     assert_eq!(count_files(&out, "png"), 0, "an interrupted render writes no outputs");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A done one-unit job on `s`.
+fn done_job(s: &TestServer) -> String {
+    let mut spec = lux_common::job::JobSpec { tile: 16, ..Default::default() };
+    spec.settings.width = 16;
+    spec.settings.height = 16;
+    spec.settings.spp = 1;
+    spec.settings.bins = 4;
+    let job = s.submit(&spec, None);
+    let unit = spec.validate().expect("valid").units()[0];
+    let valid = spec.validate().expect("valid");
+    let hist = lux_common::render::render_unit(&valid.scene, &valid.settings, &unit).expect("render");
+    let info = lux_common::chunk::ChunkInfo { job_id: job.clone(), unit, frame_width: 16, frame_height: 16, bins: 4 };
+    let chunk = lux_common::chunk::encode_chunk(&hist, &info, 4).expect("encode");
+    assert_eq!(s.client(None).put_bytes(&format!("/v1/jobs/{job}/units/0"), &chunk).expect("upload").status, 200);
+    let started = std::time::Instant::now();
+    while s.client(None).job(&job).expect("status").phase != lux_api::wire::Phase::Done {
+        assert!(started.elapsed() < Duration::from_secs(60), "job {job} not done");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    job
+}
+
+/// `lux fetch` into a folder holding another render's outputs (a finished
+/// local render's render.json, or frames of an unfinished one) is refused
+/// and changes nothing; `--force` replaces them; fetching the same job
+/// again is fine.
+#[test]
+fn fetch_refuses_a_folder_holding_another_render() {
+    let s = TestServer::start("feedback-fetch", ServerConfig::default());
+    let job = done_job(&s);
+    let dir = temp_dir("feedback-fetch-out");
+    let fetch = |out: &std::path::Path, force: bool| {
+        let mut c = lux();
+        c.args(["fetch", &job, "--coordinator", &s.base, "--out"]).arg(out);
+        if force {
+            c.arg("--force");
+        }
+        c.output().expect("lux fetch")
+    };
+    let other = dir.join("other");
+    std::fs::create_dir_all(&other).expect("dir");
+    std::fs::write(other.join("render.json"), r#"{"job_id": "0123456789abcdef"}"#).expect("write");
+    let refused = fetch(&other, false);
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert!(!refused.status.success(), "{stderr}");
+    assert!(stderr.contains("another render (job 0123456789abcdef)") && stderr.contains("--force"), "{stderr}");
+    assert_eq!(std::fs::read_to_string(other.join("render.json")).expect("read"), r#"{"job_id": "0123456789abcdef"}"#);
+    let unfinished = dir.join("unfinished");
+    std::fs::create_dir_all(unfinished.join("frames")).expect("dir");
+    assert!(!fetch(&unfinished, false).status.success());
+    assert!(fetch(&other, true).status.success());
+    let record: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(other.join("render.json")).expect("read")).expect("json");
+    assert_eq!(record["job_id"], job.as_str());
+    assert!(fetch(&other, false).status.success(), "the same job again");
+    assert!(fetch(&dir.join("fresh"), false).status.success());
+    let _ = std::fs::remove_dir_all(&dir);
+}
