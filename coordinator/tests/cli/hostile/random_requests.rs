@@ -59,9 +59,15 @@ fn unit_segment(job: String) -> impl Strategy<Value = String> {
     prop_oneof![3 => (0u32..18).prop_map(|u| u.to_string()), 1 => segment(job)]
 }
 
+/// Whether a route changes a job's state (cancel, restart, priority, delete).
+fn changes_a_job(route: &RouteInfo) -> bool {
+    ["/cancel", "/restart", "/priority"].iter().any(|end| route.path.ends_with(end))
+        || route.method.as_str() == "DELETE"
+}
+
 /// A route's path with random parameters, and the route's method. The
-/// real job's cancel is aimed at `victim`, a second job, so that the
-/// job the other routes use stays open to uploads.
+/// real job's cancel, restart, priority and delete are aimed at `victim`,
+/// a second job, so that the job the other routes use stays open to uploads.
 fn routed(job: String, victim: String) -> impl Strategy<Value = (String, String)> {
     (
         prop::sample::select(route_table()),
@@ -70,7 +76,7 @@ fn routed(job: String, victim: String) -> impl Strategy<Value = (String, String)
         prop::collection::vec(segment(job.clone()), 1..4),
     )
         .prop_map(move |(route, params, unit, rest)| {
-            let id = if route.path.ends_with("/cancel") && params[0] == job { &victim } else { &params[0] };
+            let id = if changes_a_job(&route) && params[0] == job { &victim } else { &params[0] };
             let path = route
                 .path
                 .replace("{*path}", &rest.join("/"))
@@ -206,11 +212,25 @@ fn changes(before: &[(String, Vec<u8>)], after: &[(String, Vec<u8>)]) -> Vec<Str
 }
 
 /// The changes a request may make: an authenticated create (201) adds
-/// its job's record; an authenticated cancel (200) adds its marker.
+/// its job's record; an authenticated cancel (200) adds its marker, a
+/// restart removes it, a priority rewrites the record, and a delete removes
+/// every file of the job (a path ending in `/` allows everything under it).
 fn allowed(c: &Case, a: &Raw, victim: &str) -> Vec<String> {
     let route = c.path.split('?').next().unwrap_or("");
-    if !matches!(c.auth, Auth::Right) || c.method != "POST" {
+    if !matches!(c.auth, Auth::Right) || a.status != 200 && a.status != 201 {
         return Vec::new();
+    }
+    if c.method == "DELETE" && route == format!("/v1/jobs/{victim}") {
+        return vec![format!("data/jobs/{victim}/")];
+    }
+    if c.method != "POST" {
+        return Vec::new();
+    }
+    if route == format!("/v1/jobs/{victim}/restart") {
+        return vec![format!("data/jobs/{victim}/cancelled")];
+    }
+    if route == format!("/v1/jobs/{victim}/priority") {
+        return vec![format!("data/jobs/{victim}/job.json")];
     }
     if route == "/v1/jobs" && a.status == 201 {
         let v: serde_json::Value = serde_json::from_slice(&a.body).unwrap_or_default();
@@ -256,7 +276,7 @@ fn random_requests_never_crash_the_server_or_change_the_store() {
         let changed = changes(&before, &outside_and_store(&s));
         let may = allowed(&c, &a, &victim);
         prop_assert!(
-            changed.iter().all(|f| may.contains(f)),
+            changed.iter().all(|f| may.iter().any(|m| f == m || m.ends_with('/') && f.starts_with(m.as_str()))),
             "{} {} ({}) changed {changed:?}",
             c.method,
             c.path,
