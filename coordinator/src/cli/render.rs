@@ -29,6 +29,10 @@ pub struct RenderArgs {
     /// No progress bar.
     #[arg(long, short, env = "LUX_QUIET")]
     pub quiet: bool,
+    /// Keep OUT/.lux-store after a finished render (it is removed otherwise;
+    /// a store named by --data is always kept).
+    #[arg(long = "keep-store", env = "LUX_KEEP_STORE")]
+    pub keep_store: bool,
 }
 
 /// A flag the first SIGINT or SIGTERM sets (the render stops after the unit
@@ -108,6 +112,18 @@ pub fn render(args: &RenderArgs) -> anyhow::Result<()> {
         "  {} frames in {out}/frames, linear EXR per bin in {out}/exr, steady image {out}/steady.exr",
         summary.report.frames
     );
+    if args.data.is_none() && !args.keep_store {
+        // The store only serves a resume, and a finished render has none
+        // left; it is the largest thing in OUT.
+        let freed = crate::store::disk_bytes(&options.data);
+        std::fs::remove_dir_all(&options.data)
+            .with_context(|| format!("removing the finished render's store {}", options.data.display()))?;
+        eprintln!(
+            "  removed the store {} ({:.1} MB); --keep-store keeps it",
+            options.data.display(),
+            freed as f64 / 1e6
+        );
+    }
     match &summary.report.video {
         Some(v) => eprintln!("  video: {}", v.display()),
         None if args.no_video => {}

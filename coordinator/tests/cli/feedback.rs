@@ -43,19 +43,23 @@ fn a_scene_without_light_is_refused_with_the_reason() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// Run again on a finished render, nothing is traced: the summary says so
-/// instead of "0.00 M camera paths/s".
+/// Run again on a finished render whose store was kept, nothing is traced:
+/// the summary says so instead of "0.00 M camera paths/s".
 #[test]
 fn a_fully_resumed_run_reports_no_rate() {
     let dir = temp_dir("feedback-resumed");
     let out = dir.join("out");
-    let first = lux().args(TINY).arg("--out").arg(&out).output().expect("lux");
+    let first = lux().args(TINY).arg("--keep-store").arg("--out").arg(&out).output().expect("lux");
     assert!(first.status.success());
     assert!(String::from_utf8_lossy(&first.stderr).contains("M camera paths/s"));
+    assert!(out.join(".lux-store").is_dir(), "--keep-store keeps the store");
     let again = lux().args(TINY).arg("--out").arg(&out).output().expect("lux");
     let stderr = String::from_utf8_lossy(&again.stderr);
     assert!(again.status.success(), "{stderr}");
     assert!(stderr.contains("nothing left to trace") && !stderr.contains("M camera paths/s"), "{stderr}");
+    assert!(stderr.contains("removed the store"), "{stderr}");
+    assert!(!out.join(".lux-store").exists(), "a finished render removes its store");
+    assert!(out.join("render.json").exists() && count_files(&out.join("frames"), "png") == 8);
     let _ = std::fs::remove_dir_all(&dir);
 }
 
