@@ -41,6 +41,9 @@ pub struct ServeArgs {
     /// Memory budget of one full-frame time-bin shard, MiB (fixed per job at creation).
     #[arg(long = "shard-mib", env = "LUX_SHARD_MIB", default_value_t = DEFAULT_SHARD_BUDGET_BYTES >> 20)]
     pub shard_mib: u64,
+    /// Delete finished (done, failed, cancelled) jobs and their stores this many hours after they finished.
+    #[arg(long = "retention-h", env = "LUX_RETENTION_H")]
+    pub retention_h: Option<f64>,
 }
 
 pub fn serve(args: &ServeArgs) -> anyhow::Result<()> {
@@ -56,6 +59,9 @@ pub fn serve(args: &ServeArgs) -> anyhow::Result<()> {
     if !(args.lease_ttl_s.is_finite() && args.lease_ttl_s > 0.0) {
         anyhow::bail!("--lease-ttl-s must be a positive number of seconds, got {}", args.lease_ttl_s);
     }
+    if args.retention_h.is_some_and(|h| !(h.is_finite() && h >= 0.0)) {
+        anyhow::bail!("--retention-h must be a non-negative number of hours, got {:?}", args.retention_h);
+    }
     let store = Store::with_shard_budget(&args.data, args.shard_mib.max(1) << 20)
         .with_context(|| format!("opening the data directory {}", args.data.display()))?;
     let registry = Registry::open(store).context("loading jobs from the data directory")?;
@@ -65,6 +71,7 @@ pub fn serve(args: &ServeArgs) -> anyhow::Result<()> {
         max_body_bytes: args.max_body_mib << 20,
         max_failures: args.max_failures.max(1),
         exr_precision: if args.exr_half { ExrPrecision::Half } else { ExrPrecision::Float },
+        retention: args.retention_h.map(|h| std::time::Duration::from_secs_f64(h * 3600.0)),
         ..ServerConfig::default()
     };
     let state = AppState::new(registry, &config);

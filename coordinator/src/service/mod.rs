@@ -39,6 +39,8 @@ pub struct ServerConfig {
     pub exr_precision: ExrPrecision,
     /// Rejected uploads (422) after which a worker gets no more units of that job.
     pub max_failures: u32,
+    /// Finished jobs older than this are deleted (checked every minute); kept for ever when absent.
+    pub retention: Option<Duration>,
 }
 
 impl Default for ServerConfig {
@@ -52,6 +54,7 @@ impl Default for ServerConfig {
             header_timeout: Duration::from_secs(30),
             exr_precision: coordinator.exr_precision,
             max_failures: coordinator.max_failures,
+            retention: None,
         }
     }
 }
@@ -124,6 +127,18 @@ pub async fn run(
     for entry in state.coordinator.unfinished() {
         tracing::info!(job = %entry.store.job.id, "finalising a job left complete by an earlier run");
         spawn_finalize(entry, state.coordinator.config().exr_precision);
+    }
+    if let Some(keep) = config.retention {
+        let coordinator = state.coordinator.clone();
+        tokio::spawn(async move {
+            let mut every = tokio::time::interval(Duration::from_secs(60));
+            loop {
+                every.tick().await;
+                let coordinator = coordinator.clone();
+                let _ =
+                    tokio::task::spawn_blocking(move || coordinator.expire(keep, std::time::SystemTime::now())).await;
+            }
+        });
     }
     let app = router(state, &config);
     let mut http = hyper::server::conn::http1::Builder::new();

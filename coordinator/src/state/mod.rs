@@ -10,6 +10,7 @@ pub mod entry;
 pub mod leases;
 mod manage;
 pub mod registry;
+mod retention;
 
 pub use counters::Counters;
 pub use entry::{JobEntry, PAUSE_PROBE_INTERVAL};

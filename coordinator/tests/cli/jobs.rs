@@ -258,3 +258,26 @@ fn wait_without_a_terminal_prints_progress_lines() {
     assert!(child.wait().expect("exit").success(), "{first}{rest}");
     assert!(rest.trim_end().ends_with(&format!("{job}: done")), "{rest}");
 }
+
+/// Retention deletes finished jobs older than the limit and nothing else:
+/// with "now" a day ahead and one hour kept, the cancelled job goes and the
+/// rendering one stays; with "now" as it is, nothing goes.
+#[test]
+fn retention_deletes_only_old_finished_jobs() {
+    let dir = crate::support::temp_dir("jobs-retention");
+    let coordinator = Coordinator::new(
+        Registry::open(Store::open(&dir).expect("store")).expect("registry"),
+        CoordinatorConfig::default(),
+    );
+    let (finished, _) = coordinator.submit(&spec_with_seed(1)).expect("submit");
+    let (running, _) = coordinator.submit(&spec_with_seed(2)).expect("submit");
+    let (finished, running) = (finished.store.job.id.clone(), running.store.job.id.clone());
+    coordinator.cancel(&finished).expect("cancel");
+    let hour = Duration::from_secs(3600);
+    assert!(coordinator.expire(hour, std::time::SystemTime::now()).is_empty());
+    let freed = coordinator.expire(hour, std::time::SystemTime::now() + 24 * hour);
+    assert_eq!(freed.iter().map(|d| d.id.as_str()).collect::<Vec<_>>(), [finished.as_str()]);
+    assert!(!dir.join("jobs").join(&finished).exists());
+    assert_eq!(coordinator.job(&running).expect("kept").phase, Phase::Rendering);
+    let _ = std::fs::remove_dir_all(&dir);
+}
