@@ -28,6 +28,7 @@ impl Job {
     pub fn with_assets(spec: &JobSpec, assets: &dyn AssetResolver) -> Result<Job, JobError> {
         let valid = spec.validate_with(assets)?;
         let id = Job::id_of(spec);
+        refuse_darkness(&valid.scene)?;
         Ok(Job {
             id,
             spec: spec.clone(),
@@ -57,6 +58,26 @@ impl Job {
     /// Number of tiles (units per batch).
     pub fn tile_count(&self) -> u32 {
         self.valid.tile_count()
+    }
+}
+
+/// A scene with no emitter of positive radiance renders only black frames:
+/// refused before any tracing, with the reason.
+fn refuse_darkness(scene: &Scene) -> Result<(), JobError> {
+    use lux_common::material::Material;
+    let lit = scene.lights().iter().any(|&i| match &scene.objects()[i as usize].material {
+        Material::Emitter { radiance } => radiance.max_element() > 0.0,
+        _ => false,
+    });
+    if lit {
+        Ok(())
+    } else {
+        Err(JobError::Scene(lux_common::scene::SceneError::Invalid {
+            path: "objects".into(),
+            reason: "no emitter with radiance > 0: every frame would be black (give an object the material \
+                     {\"type\": \"emitter\", \"radiance\": [r, g, b]})"
+                .into(),
+        }))
     }
 }
 

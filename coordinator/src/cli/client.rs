@@ -1,11 +1,15 @@
-//! The client commands: `lux submit`, `status`, `wait`, `fetch`, `cancel`, `health`.
+//! The client commands: `lux submit`, `status`, `fetch`, `cancel`, `health`.
 
 use super::job_args::JobArgs;
 use lux_api::ConnectArgs;
-use lux_api::wire::Phase;
 use std::path::Path;
 
-pub fn submit(job: &JobArgs, given: &clap::ArgMatches, connect: &ConnectArgs) -> anyhow::Result<()> {
+pub fn submit(
+    job: &JobArgs,
+    given: &clap::ArgMatches,
+    connect: &ConnectArgs,
+    priority: Option<i64>,
+) -> anyhow::Result<()> {
     let prepared = job.prepare(given)?;
     let client = connect.client()?;
     // Mesh files go first, each once, by hash: the job names them by hash.
@@ -16,7 +20,11 @@ pub fn submit(job: &JobArgs, given: &clap::ArgMatches, connect: &ConnectArgs) ->
             client.put_asset(&mesh.sha256, &bytes).map_err(|e| anyhow::anyhow!("uploading {}: {e}", mesh.file))?;
         }
     }
-    let status = client.submit(&prepared.spec).map_err(|e| match e {
+    let status = match priority {
+        Some(p) => client.submit_at(&prepared.spec, p),
+        None => client.submit(&prepared.spec),
+    }
+    .map_err(|e| match e {
         // The coordinator's admission control (or its validation) refused the job.
         lux_api::ClientError::Status { status: 422, message } => {
             anyhow::Error::new(super::Refused(format!("the coordinator refused the job: {message}")))
@@ -42,35 +50,18 @@ pub fn health(connect: &ConnectArgs) -> anyhow::Result<()> {
     connect.client()?.health().map_err(|e| anyhow::anyhow!("asking the coordinator for /healthz: {e}"))
 }
 
-/// Polls until the job is done; an error if it failed or was cancelled, or after `timeout_s`.
-pub fn wait(job: &str, connect: &ConnectArgs, timeout_s: Option<f64>) -> anyhow::Result<()> {
-    let client = connect.client()?;
-    let started = std::time::Instant::now();
-    let mut last = String::new();
-    loop {
-        let status = client.job(job)?;
-        let line = format!("{}: {}/{} units", status.phase, status.units_done, status.units_total);
-        if line != last {
-            eprintln!("{line}");
-            last = line;
+/// Downloads every output of a done job into `out`, which must not hold
+/// another render's outputs unless `force`.
+pub fn fetch(job: &str, connect: &ConnectArgs, out: &Path, force: bool) -> anyhow::Result<()> {
+    if !force {
+        if let Some(other) = other_render(out, job) {
+            anyhow::bail!(
+                "{} holds the outputs of another render ({other}); choose another --out, or pass --force to replace \
+                 them",
+                out.display()
+            );
         }
-        match status.phase {
-            Phase::Done => return Ok(()),
-            Phase::Failed | Phase::Cancelled => {
-                let reason = status.error.unwrap_or_else(|| "no reason recorded".into());
-                anyhow::bail!("job {job} {}: {reason}", status.phase)
-            }
-            _ => {}
-        }
-        if timeout_s.is_some_and(|t| started.elapsed().as_secs_f64() > t) {
-            anyhow::bail!("job {job} not done after {:.0} s", started.elapsed().as_secs_f64());
-        }
-        std::thread::sleep(std::time::Duration::from_millis(200));
     }
-}
-
-/// Downloads every output of a done job into `out`.
-pub fn fetch(job: &str, connect: &ConnectArgs, out: &Path) -> anyhow::Result<()> {
     let client = connect.client()?;
     let files = client.outputs(job)?.files;
     for f in &files {
@@ -79,4 +70,23 @@ pub fn fetch(job: &str, connect: &ConnectArgs, out: &Path) -> anyhow::Result<()>
     }
     eprintln!("fetched {} files into {}", files.len(), out.display());
     Ok(())
+}
+
+/// What else `out` holds: the job its render.json names if not `job`, or
+/// frames and EXR files with no render.json (an unfinished render).
+fn other_render(out: &Path, job: &str) -> Option<String> {
+    match std::fs::read(out.join("render.json")) {
+        Ok(bytes) => {
+            let record: serde_json::Value = serde_json::from_slice(&bytes).unwrap_or_default();
+            match record["job_id"].as_str() {
+                Some(id) if id == job => None,
+                Some(id) => Some(format!("job {id}")),
+                None => Some("a render.json of no job".into()),
+            }
+        }
+        Err(_) => ["frames", "exr", ".lux-store"]
+            .iter()
+            .find(|d| out.join(d).exists())
+            .map(|d| format!("{d}/ without a render.json")),
+    }
 }

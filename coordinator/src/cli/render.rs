@@ -29,6 +29,18 @@ pub struct RenderArgs {
     /// No progress bar.
     #[arg(long, short, env = "LUX_QUIET")]
     pub quiet: bool,
+    /// Keep OUT/.lux-store after a finished render (it is removed otherwise;
+    /// a store named by --data is always kept).
+    #[arg(long = "keep-store", env = "LUX_KEEP_STORE")]
+    pub keep_store: bool,
+}
+
+/// A flag the first SIGINT or SIGTERM sets (the render stops after the unit
+/// in hand, keeping what it merged); a second one exits at once.
+fn interrupt_flag() -> anyhow::Result<std::sync::Arc<std::sync::atomic::AtomicBool>> {
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    lux_worker::install_signal_handlers(&stop).context("installing signal handlers")?;
+    Ok(stop)
 }
 
 /// Starts the global thread pool with `threads` workers, or all cores.
@@ -49,6 +61,7 @@ pub fn render(args: &RenderArgs, given: &clap::ArgMatches) -> anyhow::Result<()>
         precision: if args.half { ExrPrecision::Half } else { ExrPrecision::Float },
         video: !args.no_video,
         progress_bar: !args.quiet && std::io::IsTerminal::is_terminal(&std::io::stderr()),
+        stop: Some(interrupt_flag()?),
     };
     let s = &spec.settings;
     eprintln!(
@@ -63,7 +76,14 @@ pub fn render(args: &RenderArgs, given: &clap::ArgMatches) -> anyhow::Result<()>
         s.sigma_ps,
         options.out.display()
     );
-    let summary = render_local(spec, prepared.resolver(), &options)?;
+    let summary = match render_local(spec, prepared.resolver(), &options) {
+        Err(e) if e.is::<crate::local::Interrupted>() => {
+            eprintln!("{e}");
+            // 128 + SIGINT, as a shell reports a process ended by Ctrl-C.
+            std::process::exit(130);
+        }
+        other => other?,
+    };
     let total = summary.render_seconds + summary.finalize_seconds;
     eprintln!(
         "job {} done in {total:.1} s (tracing {:.1} s, finalising {:.1} s)",
@@ -72,11 +92,19 @@ pub fn render(args: &RenderArgs, given: &clap::ArgMatches) -> anyhow::Result<()>
     if summary.units_resumed > 0 {
         eprintln!("  resumed: {} of {} units were already in the store", summary.units_resumed, summary.units_total);
     }
-    eprintln!(
-        "  {:.2} M camera paths/s, {} contributions dropped as non-finite",
-        summary.paths_per_second / 1e6,
-        summary.report.dropped_contributions
-    );
+    if summary.camera_paths_traced == 0 {
+        // A fully resumed run traced nothing: a rate would read "0.00 M".
+        eprintln!(
+            "  nothing left to trace; {} contributions dropped as non-finite",
+            summary.report.dropped_contributions
+        );
+    } else {
+        eprintln!(
+            "  {:.2} M camera paths/s, {} contributions dropped as non-finite",
+            summary.paths_per_second / 1e6,
+            summary.report.dropped_contributions
+        );
+    }
     if let Some(rss) = summary.peak_rss_bytes {
         eprintln!("  peak memory {:.0} MiB", rss as f64 / (1 << 20) as f64);
     }
@@ -85,6 +113,18 @@ pub fn render(args: &RenderArgs, given: &clap::ArgMatches) -> anyhow::Result<()>
         "  {} frames in {out}/frames, linear EXR per bin in {out}/exr, steady image {out}/steady.exr",
         summary.report.frames
     );
+    if args.data.is_none() && !args.keep_store {
+        // The store only serves a resume, and a finished render has none
+        // left; it is the largest thing in OUT.
+        let freed = crate::store::disk_bytes(&options.data);
+        std::fs::remove_dir_all(&options.data)
+            .with_context(|| format!("removing the finished render's store {}", options.data.display()))?;
+        eprintln!(
+            "  removed the store {} ({:.1} MB); --keep-store keeps it",
+            options.data.display(),
+            freed as f64 / 1e6
+        );
+    }
     match &summary.report.video {
         Some(v) => eprintln!("  video: {}", v.display()),
         None if args.no_video => {}

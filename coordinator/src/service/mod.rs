@@ -45,6 +45,8 @@ pub struct ServerConfig {
     pub unit_memory_budget_bytes: u64,
     /// Distinct workers that lose a unit before it is quarantined.
     pub quarantine_after: u32,
+    /// Finished jobs older than this are deleted (checked every minute); kept for ever when absent.
+    pub retention: Option<Duration>,
 }
 
 impl Default for ServerConfig {
@@ -60,6 +62,7 @@ impl Default for ServerConfig {
             max_failures: coordinator.max_failures,
             unit_memory_budget_bytes: coordinator.unit_memory_budget_bytes,
             quarantine_after: coordinator.quarantine_after,
+            retention: None,
         }
     }
 }
@@ -134,6 +137,18 @@ pub async fn run(
     for entry in state.coordinator.unfinished() {
         tracing::info!(job = %entry.store.job.id, "finalising a job left complete by an earlier run");
         spawn_finalize(entry, state.coordinator.config().exr_precision);
+    }
+    if let Some(keep) = config.retention {
+        let coordinator = state.coordinator.clone();
+        tokio::spawn(async move {
+            let mut every = tokio::time::interval(Duration::from_secs(60));
+            loop {
+                every.tick().await;
+                let coordinator = coordinator.clone();
+                let _ =
+                    tokio::task::spawn_blocking(move || coordinator.expire(keep, std::time::SystemTime::now())).await;
+            }
+        });
     }
     let app = router(state, &config);
     let mut http = hyper::server::conn::http1::Builder::new();

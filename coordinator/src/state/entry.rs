@@ -76,6 +76,7 @@ impl JobEntry {
             error: state.error.clone(),
             paused_reason: state.paused.as_ref().map(|(reason, _)| reason.clone()),
             blocked_workers: Vec::new(),
+            priority: self.store.priority(),
         }
     }
 
@@ -83,6 +84,11 @@ impl JobEntry {
         let mut state = self.state.lock().expect("lock");
         state.merged_here += 1;
         state.first_merge.get_or_insert_with(Instant::now);
+        // A line per tenth of the job, so a log shows it moving without a line per unit.
+        let (done, total) = self.store.progress();
+        if total >= 10 && done * 10 / total != (done - 1) * 10 / total {
+            tracing::info!(job = %self.store.job.id, units_done = done, units_total = total, "job {} % merged", done * 100 / total);
+        }
     }
 
     /// The store could not write (disk full): stop leasing this job's units
@@ -205,4 +211,44 @@ impl JobEntry {
         }
         Ok(())
     }
+
+    /// A cancelled or failed job renders again, keeping every merged unit
+    /// (a failed job is complete, so the caller finalises it again).
+    /// Any other phase is refused with the reason.
+    pub fn restart(&self) -> Result<(), RestartError> {
+        let mut state = self.state.lock().expect("lock");
+        match state.phase {
+            Phase::Cancelled | Phase::Failed => {
+                self.store.uncancel().map_err(RestartError::Store)?;
+                state.phase = Phase::Rendering;
+                state.error = None;
+                state.paused = None;
+                Ok(())
+            }
+            phase => Err(RestartError::Phase(phase)),
+        }
+    }
+
+    /// Stops the job for good before its store is deleted: no more leases,
+    /// and no upload can start its finalisation. Refused (with the phase)
+    /// while finalising, when a writer is using the store.
+    pub fn begin_delete(&self) -> Result<(), Phase> {
+        let mut state = self.state.lock().expect("lock");
+        match state.phase {
+            Phase::Finalizing => Err(Phase::Finalizing),
+            _ => {
+                state.phase = Phase::Cancelled;
+                state.paused = None;
+                Ok(())
+            }
+        }
+    }
+}
+
+/// Why a restart did not happen.
+#[derive(Debug)]
+pub enum RestartError {
+    /// Only cancelled and failed jobs restart; this is the job's phase.
+    Phase(Phase),
+    Store(StoreError),
 }

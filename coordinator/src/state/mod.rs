@@ -9,11 +9,14 @@ pub mod admission;
 mod counters;
 pub mod entry;
 pub mod leases;
+mod manage;
 pub mod quarantine;
 pub mod registry;
+mod retention;
 
 pub use counters::Counters;
 pub use entry::{JobEntry, PAUSE_PROBE_INTERVAL};
+pub use manage::Submitted;
 pub use registry::Registry;
 
 use crate::finalize::{ExrPrecision, preview_png};
