@@ -23,6 +23,7 @@ impl Coordinator {
     /// if it was cancelled or failed (what a user re-submitting means), so a
     /// re-submission never answers with a job that will not finish. Blocks.
     pub fn submit_with(&self, spec: &JobSpec, priority: Option<i64>) -> Result<Submitted, OpError> {
+        self.admit(spec)?;
         let (entry, created) = self.registry.create_with(spec, priority.unwrap_or(0))?;
         let id = entry.store.job.id.clone();
         tracing::info!(job = %id, created, priority = entry.store.priority(), "job submitted");

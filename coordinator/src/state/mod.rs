@@ -156,20 +156,22 @@ impl Coordinator {
         status
     }
 
-    /// Creates a job (true) or finds the one with the same spec (false). Blocks.
+    /// Creates a job (true) or finds the one with the same spec (false);
+    /// see [`Coordinator::submit_with`]. Blocks.
     pub fn submit(&self, spec: &JobSpec) -> Result<(Arc<JobEntry>, bool), OpError> {
-        if let Ok(id) = crate::job::Job::new(spec).map(|j| j.id) {
-            if let Some(existing) = self.registry.get(&id) {
-                return Ok((existing, false));
-            }
+        let submitted = self.submit_with(spec, None)?;
+        Ok((submitted.entry, submitted.created))
+    }
+
+    /// Refuses a new job that does not fit (a job already here is never refused).
+    fn admit(&self, spec: &JobSpec) -> Result<(), OpError> {
+        if self.registry.get(&crate::job::Job::id_of(spec)).is_some() {
+            return Ok(());
         }
         admission::admit(spec, &self.admission_limits(), self.registry.store().root()).map_err(|reason| {
             tracing::warn!(%reason, "job refused");
             OpError::Refused(reason)
-        })?;
-        let (entry, created) = self.registry.create(spec)?;
-        tracing::info!(job = %entry.store.job.id, created, "job submitted");
-        Ok((entry, created))
+        })
     }
 
     /// What a new job is admitted against.
