@@ -1,6 +1,6 @@
 //! The EXR chunk codec: a tile histogram as a valid OpenEXR file, and its strict decoder.
 //!
-//! Layout (see DESIGN.md section 4):
+//! Layout (ARCHITECTURE.md, "The EXR chunk"):
 //! - one part per time-bin shard, named `bins_FIRST-LAST`;
 //! - display window = the full frame, data window = the tile's rectangle;
 //! - channels `tNNNN.R`, `tNNNN.G`, `tNNNN.B` per bin (absolute bin index,

@@ -1,4 +1,4 @@
-//! The EXR chunk codec: exact round trip, and one typed error per malformed case (issue 2, check 7).
+//! The EXR chunk codec: exact round trip, and one typed error per malformed case (ARCHITECTURE.md, "The EXR chunk").
 
 use exr::prelude::*;
 use lux_common::chunk::{
@@ -244,13 +244,13 @@ fn overlapping_shards_are_rejected() {
     assert_eq!(decode_err(&bytes), ChunkError::ShardCoverage { bins: BINS });
 }
 
-/// Issue 6 (hostile input): a part whose `firstBin` or `binCount` is near
+/// Hostile input: a part whose `firstBin` or `binCount` is near
 /// u64::MAX made `first + count` overflow, a panic (caught, and reported as
 /// "the EXR decoder failed") in debug builds and a wrapped sum in release.
 /// Found by reading the decoder while writing the fuzz target; each such
 /// input must be the typed coverage error.
 #[test]
-fn issue6_shard_range_overflow_is_a_coverage_error_not_a_panic() {
+fn shard_range_overflow_is_a_coverage_error_not_a_panic() {
     for (first, count) in [(u64::MAX, 1), (1, u64::MAX), (u64::MAX, u64::MAX), (u32::MAX as u64, 1)] {
         let bytes = altered(|image| {
             let Some(AttributeValue::TextVector(fields)) =

@@ -1,5 +1,5 @@
 //! Sampling is a pure function of (seed, pixel, sample): batch splits, retries,
-//! tilings and thread counts do not change any sample (issue 2, check 6).
+//! tilings and thread counts do not change any sample (ARCHITECTURE.md, invariant 2).
 
 use crate::support::settings;
 use lux_common::chunk::{ChunkInfo, encode_chunk};

@@ -1,4 +1,4 @@
-//! Brute force and next-event estimation agree on the default scene (issue 2, check 4).
+//! Brute force and next-event estimation agree on the default scene (ARCHITECTURE.md, invariant 1).
 
 use crate::support::{MapAssets, closed_box, full_frame, largest_z, settings, window_statistics};
 use glam::DVec3;

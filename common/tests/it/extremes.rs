@@ -1,6 +1,7 @@
-//! Numerical stability where numbers get extreme (issue 5's cases 1–4, 6
-//! and 7; case 5, extreme radiance through the outputs, is a `lux` test in
-//! the coordinator crate).
+//! Numerical stability where numbers get extreme: scene scale against bin
+//! width, pulse widths, samples per pixel, huge sphere walls, the auto
+//! window (extreme radiance through the outputs is a `lux` test in the
+//! coordinator crate).
 
 use crate::support::{closed_box, full_frame, settings};
 use lux_common::SPEED_OF_LIGHT_M_PER_S as C;

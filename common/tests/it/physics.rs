@@ -1,4 +1,4 @@
-//! Physics against geometry and closed forms (DESIGN.md section 7, invariant 1).
+//! Physics against geometry and closed forms (ARCHITECTURE.md, invariant 1).
 
 use crate::support::{closed_box, full_frame, mean_and_error, settings};
 use glam::DVec3;
@@ -8,8 +8,8 @@ use lux_common::render::{render_unit, render_unit_steady};
 use lux_common::scene::{Scene, SceneSpec};
 use lux_common::settings::{PulseShape, RenderSettingsSpec};
 
-/// Issue 2, check 1: with a delta pulse, nothing arrives before the bin of
-/// (|camera − light centre| − r) / c, which DESIGN.md gives as bin 94, and
+/// With a delta pulse, nothing arrives before the bin of
+/// (|camera − light centre| − r) / c, which ARCHITECTURE.md ("The default scene") gives as bin 94, and
 /// each pixel that sees the emitter first lights up in the bin of its own
 /// camera → emitter distance.
 #[test]
@@ -23,7 +23,7 @@ fn direct_light_arrives_in_the_geometric_bin() {
     let nearest_m = (camera_pos - light_center).length() - 0.04;
     let dt = s.bins().dt_s();
     let expected = (nearest_m / C / dt).floor() as usize;
-    assert_eq!(expected, 94, "DESIGN.md's first lit bin");
+    assert_eq!(expected, 94, "ARCHITECTURE.md's first lit bin");
 
     let curve = hist.sum_over_pixels();
     let first_lit = curve.iter().position(|rgb| rgb.iter().any(|&v| v > 0.0)).expect("some light");
@@ -66,7 +66,7 @@ fn direct_light_arrives_in_the_geometric_bin() {
     assert!(seen >= 4, "the emitter covers several pixels at 64×48 ({seen})");
 }
 
-/// DESIGN.md section 3: with the 50 ps Gaussian, the frame's summed energy
+/// ARCHITECTURE.md, "The default scene": with the 50 ps Gaussian, the frame's summed energy
 /// curve crosses 1 % of its peak at bin 91 and peaks at bin 95 (figures from
 /// an independent renderer). 80×60 at 16 spp with NEE; the peak is the
 /// directly seen emitter, whose samples are noise-free in time.
@@ -83,7 +83,7 @@ fn energy_curve_matches_independent_renderer() {
     assert_eq!(crossing, 91);
 }
 
-/// Issue 2, check 2: the sum over bins of a transient render equals the
+/// The sum over bins of a transient render equals the
 /// steady-state render of the same paths, for each estimator and pulse.
 /// Tolerance 1e-10 relative: the two differ only by f64 summation order and
 /// the Gaussian's 1.2e-15 of mass beyond ±8σ.
@@ -157,7 +157,7 @@ impl FloorUnderSphere {
     }
 }
 
-/// Issue 2, check 3: an analytic one-bounce scene. Each floor pixel's
+/// An analytic one-bounce scene. Each floor pixel's
 /// steady radiance matches the closed form averaged over the pixel footprint
 /// (8×8 midpoint quadrature; its error is below 1e-5 relative for this smooth
 /// integrand) within 5 standard errors estimated from 64 independent batches (Student t with 63 dof: p ≈ 5e-6 per pixel, ~0.2 % over the ~360 pixel checks),
