@@ -5,7 +5,7 @@
 #
 #   scripts/api-conformance.sh [LUX_BINARY]
 #
-# LUX_BINARY (or $LUX_BIN) defaults to target/release/lux, built if missing.
+# LUX_BINARY (or $LUX_BIN) defaults to target/release/lux, built from these sources.
 # The document tested is the one the server serves at /v1/openapi.json; set
 # LUX_OPENAPI=coordinator/openapi.json to test the repository's file against
 # a binary built from other sources with the same API (the script says so).
@@ -34,14 +34,14 @@ schemathesis_version=4.32.5
 examples=${LUX_CONFORMANCE_EXAMPLES:-100}
 seed=${LUX_CONFORMANCE_SEED:-20261216}
 
-if [ ! -x "$lux" ]; then
-  if [ "$lux" = target/release/lux ]; then
-    echo "== building $lux"
-    cargo build --release -p lux-coordinator --bin lux
-  else
-    echo "no lux binary at $lux" >&2
-    exit 1
-  fi
+if [ "$lux" = target/release/lux ]; then
+  # The default binary is built from these sources every time (a no-op when
+  # it is up to date): an old build would be checked against a new document.
+  echo "== building $lux"
+  cargo build --release -p lux-coordinator --bin lux
+elif [ ! -x "$lux" ]; then
+  echo "no lux binary at $lux" >&2
+  exit 1
 fi
 
 venv=target/schemathesis-venv
