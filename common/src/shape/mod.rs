@@ -362,27 +362,11 @@ impl Quad {
 
     fn sample_toward(&self, reference: DVec3, u: DVec2) -> Option<ShapeSample> {
         let point = self.corner + self.edge_u * u.x + self.edge_v * u.y;
-        let to = point - reference;
-        let d2 = to.length_squared();
-        let distance_m = d2.sqrt();
-        if !(distance_m > 0.0) {
-            return None;
-        }
-        let wi = to / distance_m;
-        let cos_light = self.normal.dot(wi).abs();
-        if cos_light <= 0.0 {
-            return None;
-        }
-        let pdf = d2 / (cos_light * self.area_m2);
-        Some(ShapeSample { point, normal: self.normal, wi, distance_m, pdf })
+        area_sample(reference, point, self.normal, self.area_m2)
     }
 
     fn pdf_toward(&self, wi: DVec3, hit: &ShapeHit) -> f64 {
-        let cos_light = self.normal.dot(wi).abs();
-        if cos_light <= 0.0 {
-            return 0.0;
-        }
-        hit.t_m * hit.t_m / (cos_light * self.area_m2)
+        area_pdf(wi, self.normal, hit.t_m, self.area_m2)
     }
 }
 
