@@ -64,7 +64,7 @@ pub fn render_local(
             unit_memory_budget_bytes: CoordinatorConfig::default().unit_memory_budget_bytes,
             shard_budget_bytes: crate::store::DEFAULT_SHARD_BUDGET_BYTES,
         };
-        crate::state::admission::admit(spec, &limits, &options.data).map_err(crate::cli::Refused)?;
+        crate::state::admission::admit(spec, &limits, &options.data, assets).map_err(crate::cli::Refused)?;
     }
     // Held for the whole render: a second render into this store is refused.
     let _lock = crate::store::lock::StoreLock::acquire(&options.data, "lux render")?;

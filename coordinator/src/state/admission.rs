@@ -5,6 +5,7 @@
 
 use crate::job::JobSpec;
 use lux_common::budget::{JobRequirements, human_bytes};
+use lux_common::scene::AssetResolver;
 use std::path::Path;
 
 /// The limits a job is admitted against.
@@ -22,9 +23,15 @@ pub struct AdmissionLimits {
 /// Outputs are not counted against it: they are written last, and if they do
 /// not fit, finalisation fails with the reason and leaves the store whole to
 /// finalise again once space is freed. Invalid specs pass here and are
-/// refused by validation with their own message.
-pub fn admit(spec: &JobSpec, limits: &AdmissionLimits, data_dir: &Path) -> Result<(), String> {
-    let Ok(valid) = spec.validate() else { return Ok(()) };
+/// refused by validation with their own message; `assets` reads the job's
+/// meshes, so a mesh scene is measured like any other.
+pub fn admit(
+    spec: &JobSpec,
+    limits: &AdmissionLimits,
+    data_dir: &Path,
+    assets: &dyn AssetResolver,
+) -> Result<(), String> {
+    let Ok(valid) = spec.validate_with(assets) else { return Ok(()) };
     let needs = JobRequirements::of(&valid, limits.shard_budget_bytes);
     let bins = valid.settings.bins().count();
     let mut problems = Vec::new();
@@ -75,6 +82,19 @@ fn free_space(dir: &Path) -> Option<u64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use lux_common::scene::NoAssets;
+
+    /// Regression: admission validated without the job's meshes, so a mesh
+    /// scene failed that validation and was waved through whatever its size.
+    #[test]
+    fn a_mesh_scene_is_measured_too() {
+        let loaded =
+            lux_common::scene_file::load(Path::new("../scenes/cornell-box.xml"), &Default::default()).expect("scene");
+        let mut spec = JobSpec { scene: loaded.scene.clone(), ..JobSpec::default() };
+        spec.settings.bins = 1_000_000;
+        let e = admit(&spec, &LIMITS, Path::new("/"), &loaded.assets()).expect_err("too big");
+        assert!(e.contains("a unit needs"), "{e}");
+    }
 
     const LIMITS: AdmissionLimits =
         AdmissionLimits { unit_memory_budget_bytes: 1 << 30, shard_budget_bytes: 256 << 20 };
@@ -83,18 +103,18 @@ mod tests {
     fn a_million_bins_is_refused_with_the_numbers_and_the_tile_that_fits() {
         let mut spec = JobSpec::default();
         (spec.settings.width, spec.settings.height, spec.settings.bins) = (128, 128, 1_000_000);
-        let e = admit(&spec, &LIMITS, Path::new("/")).expect_err("refused");
+        let e = admit(&spec, &LIMITS, Path::new("/"), &NoAssets).expect_err("refused");
         assert!(e.contains("a unit needs 183.1 GiB of memory (4096-pixel tile × 1000000 bins"), "{e}");
         assert!(e.contains("per-unit budget of 1.0 GiB: use --tile 4"), "{e}");
         spec.settings.bins = 200;
-        admit(&spec, &LIMITS, Path::new("/")).expect("a small job is admitted");
+        admit(&spec, &LIMITS, Path::new("/"), &NoAssets).expect("a small job is admitted");
     }
 
     #[test]
     fn a_65536_square_frame_is_refused_for_its_disk_and_its_shard() {
         let mut spec = JobSpec::default();
         (spec.settings.width, spec.settings.height) = (65536, 65536);
-        let e = admit(&spec, &LIMITS, Path::new("/")).expect_err("refused");
+        let e = admit(&spec, &LIMITS, Path::new("/"), &NoAssets).expect_err("refused");
         assert!(
             e.contains("the store needs up to 18.8 TiB of disk for its accumulators (and the outputs up to 11.8 TiB"),
             "{e}"

@@ -168,10 +168,11 @@ impl Coordinator {
         if self.registry.get(&crate::job::Job::id_of(spec)).is_some() {
             return Ok(());
         }
-        admission::admit(spec, &self.admission_limits(), self.registry.store().root()).map_err(|reason| {
-            tracing::warn!(%reason, "job refused");
-            OpError::Refused(reason)
-        })
+        admission::admit(spec, &self.admission_limits(), self.registry.store().root(), &self.registry.store().assets())
+            .map_err(|reason| {
+                tracing::warn!(%reason, "job refused");
+                OpError::Refused(reason)
+            })
     }
 
     /// What a new job is admitted against.
