@@ -21,6 +21,16 @@ struct Failures {
     last_reason: String,
 }
 
+/// One worker's rejected uploads for one job, as the blocked-worker file
+/// keeps them (see `state::blocked`).
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct WorkerFailures {
+    pub job: String,
+    pub worker: String,
+    pub failures: u32,
+    pub reason: String,
+}
+
 /// The live leases. A unit is leased to at most one worker at a time; a
 /// lease not renewed within its ttl expires and the unit can be leased again.
 /// A worker whose uploads for a job are rejected `max_failures` times is
@@ -129,14 +139,43 @@ impl LeaseTable {
         }
     }
 
-    /// Forgets the job's leases and its record of failing workers.
-    pub fn release_job(&mut self, job: &str) {
+    /// Forgets the job's leases and its record of failing workers; true if
+    /// it had such a record (so the caller saves the list again).
+    pub fn release_job(&mut self, job: &str) -> bool {
         if let Some(units) = self.by_unit.remove(job) {
             for id in units.values() {
                 self.leases.remove(id);
             }
         }
-        self.failures.remove(job);
+        self.failures.remove(job).is_some()
+    }
+
+    /// Every job's failing workers, sorted by job then worker (what the
+    /// blocked-worker file holds).
+    pub fn failure_records(&self) -> Vec<WorkerFailures> {
+        let mut out: Vec<WorkerFailures> = self
+            .failures
+            .iter()
+            .flat_map(|(job, workers)| {
+                workers.iter().map(move |(worker, f)| WorkerFailures {
+                    job: job.clone(),
+                    worker: worker.clone(),
+                    failures: f.count,
+                    reason: f.last_reason.clone(),
+                })
+            })
+            .collect();
+        out.sort_by(|a, b| (&a.job, &a.worker).cmp(&(&b.job, &b.worker)));
+        out
+    }
+
+    /// Takes back the failing workers a previous run recorded.
+    pub fn restore_failures(&mut self, records: Vec<WorkerFailures>) {
+        for r in records {
+            let f = self.failures.entry(r.job).or_default().entry(r.worker).or_default();
+            f.count = r.failures;
+            f.last_reason = r.reason;
+        }
     }
 
     /// `worker`'s upload of `unit` was rejected (a 4xx for its chunk): its
@@ -254,6 +293,23 @@ mod tests {
         assert!(!table.record_failure("a", 5, "bad", "again"), "only the blocking failure reports true");
         table.release_job("a");
         assert!(!table.is_blocked("a", "bad") && table.blocked("a").is_empty());
+    }
+
+    #[test]
+    fn failure_records_round_trip_into_a_new_table() {
+        let mut table = LeaseTable::with_max_failures(Duration::from_secs(10), "t", 2);
+        for reason in ["garbage #1", "garbage #2"] {
+            table.record_failure("a", 1, "bad", reason);
+        }
+        table.record_failure("b", 1, "flaky", "once");
+        let records = table.failure_records();
+        assert_eq!(records.len(), 2);
+        let mut restarted = LeaseTable::with_max_failures(Duration::from_secs(10), "u", 2);
+        restarted.restore_failures(records.clone());
+        assert_eq!(restarted.failure_records(), records);
+        assert!(restarted.is_blocked("a", "bad") && !restarted.is_blocked("b", "flaky"));
+        assert!(restarted.record_failure("b", 1, "flaky", "twice"), "the restored count goes on");
+        assert!(restarted.release_job("a") && !restarted.release_job("a"));
     }
 
     #[test]

@@ -52,6 +52,8 @@ impl Coordinator {
             )),
             RestartError::Store(e) => OpError::Store(e),
         })?;
+        // A fresh start: earlier losses of its units do not count toward a new quarantine.
+        self.losses.lock().expect("lock").forget_job(id);
         let (done, total) = entry.store.progress();
         tracing::info!(job = %id, units_done = done, units_total = total, "job restarted");
         let finalize = entry.begin_finalizing().then(|| entry.clone());
@@ -66,7 +68,7 @@ impl Coordinator {
             OpError::Conflict(format!("job {id} is {phase}; delete it once it is {} or {}", Phase::Done, Phase::Failed))
         })?;
         self.registry.remove(id);
-        self.leases.lock().expect("lock").release_job(id);
+        self.release_job(id);
         let freed_bytes = entry.store.delete()?;
         tracing::info!(job = %id, freed_bytes, "job deleted");
         Ok(Deleted { id: id.to_string(), freed_bytes })

@@ -6,6 +6,7 @@
 //! calls them off the async runtime.
 
 pub mod admission;
+pub mod blocked;
 mod counters;
 pub mod entry;
 pub mod leases;
@@ -113,13 +114,18 @@ impl Coordinator {
     pub fn new(registry: Registry, config: CoordinatorConfig) -> Coordinator {
         // Lease ids carry the start time, so they stay unique across restarts.
         let started = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_millis());
+        let mut leases = LeaseTable::with_max_failures(config.lease_ttl, format!("{started:x}"), config.max_failures);
+        match blocked::load(registry.store().root()) {
+            // Records of jobs deleted meanwhile are dropped with the next save.
+            Ok(records) => {
+                leases.restore_failures(records.into_iter().filter(|r| registry.get(&r.job).is_some()).collect())
+            }
+            // Losing the list only lets a bad worker fail again up to --max-failures times.
+            Err(e) => tracing::error!(error = %e, "blocked-worker list unreadable; starting with none"),
+        }
         Coordinator {
             registry,
-            leases: Mutex::new(LeaseTable::with_max_failures(
-                config.lease_ttl,
-                format!("{started:x}"),
-                config.max_failures,
-            )),
+            leases: Mutex::new(leases),
             losses: Mutex::new(LossLedger::new(config.quarantine_after)),
             counters: Counters::default(),
             config,
@@ -200,7 +206,7 @@ impl Coordinator {
     pub fn cancel(&self, id: &str) -> Result<JobStatus, OpError> {
         let entry = self.find(id)?;
         entry.cancel()?;
-        self.leases.lock().expect("lock").release_job(id);
+        self.release_job(id);
         self.losses.lock().expect("lock").forget_job(id);
         Ok(self.status_of(&entry))
     }
@@ -331,7 +337,9 @@ impl Coordinator {
         if self.registry.get(job).is_some_and(|entry| entry.fail(&reason)) {
             self.counters.units_quarantined.fetch_add(1, Ordering::Relaxed);
             tracing::error!(job = %job, unit, worker = %worker, %reason, "unit quarantined; job failed");
-            leases.release_job(job);
+            if leases.release_job(job) {
+                self.save_blocked(leases);
+            }
             self.losses.lock().expect("lock").forget_job(job);
         }
     }
@@ -344,9 +352,11 @@ impl Coordinator {
             if let (StoreError::Chunk(_), Some(worker)) =
                 (&e, worker.filter(|w| !w.is_empty() && w.chars().count() <= MAX_WORKER_NAME_CHARS))
             {
-                if self.leases.lock().expect("lock").record_failure(id, unit, worker, &e.to_string()) {
+                let mut leases = self.leases.lock().expect("lock");
+                if leases.record_failure(id, unit, worker, &e.to_string()) {
                     tracing::warn!(job = %id, worker = %worker, "worker blocked for this job after repeated rejected uploads");
                 }
+                self.save_blocked(&leases);
             }
             OpError::Store(e)
         } else if e.is_disk_full() {
@@ -359,6 +369,23 @@ impl Coordinator {
             ))
         } else {
             OpError::Store(e)
+        }
+    }
+
+    /// Ends the job's leases and forgets its failing workers, on disk too.
+    pub(super) fn release_job(&self, id: &str) {
+        let mut leases = self.leases.lock().expect("lock");
+        if leases.release_job(id) {
+            self.save_blocked(&leases);
+        }
+    }
+
+    /// Writes the blocked-worker list (called with the lease lock held, so
+    /// saves happen in the order of the changes).
+    fn save_blocked(&self, leases: &LeaseTable) {
+        if let Err(e) = blocked::save(self.registry.store().root(), leases.failure_records()) {
+            // The list in memory still holds; only a restart would forget it.
+            tracing::error!(error = %e, "could not save the blocked-worker list");
         }
     }
 

@@ -127,6 +127,25 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
     }
 
+    /// A restarted quarantined job kept its `failed` marker, so the next
+    /// coordinator start read it as failed again and never leased its units.
+    #[test]
+    fn a_restarted_failed_job_is_not_failed_again_after_a_reopen() {
+        let dir = std::env::temp_dir().join(format!("lux-registry-restart-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let registry = Registry::open(Store::open(&dir).expect("store")).expect("registry");
+        let (entry, _) = registry.create(&tiny()).expect("job");
+        assert!(entry.fail("unit 0 was lost by 3 workers"));
+        entry.restart().expect("restart");
+        assert_eq!(entry.phase(), Phase::Rendering);
+        let id = entry.store.job.id.clone();
+        drop((entry, registry));
+        let reopened = Registry::open(Store::open(&dir).expect("store")).expect("registry");
+        let entry = reopened.get(&id).expect("job");
+        assert_eq!(entry.phase(), Phase::Rendering, "{:?}", entry.status().error);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
     #[test]
     fn queue_order_survives_a_reopen_when_jobs_share_a_millisecond() {
         let dir = std::env::temp_dir().join(format!("lux-registry-order-{}", std::process::id()));

@@ -25,15 +25,21 @@ impl JobStore {
         Ok(())
     }
 
-    /// Removes the cancel marker: uploads are accepted again. The
-    /// accumulators were never touched by the cancel, so every unit merged
-    /// before it still counts.
+    /// Removes the cancel and failure markers: uploads are accepted again,
+    /// and a restarted coordinator renders the job instead of reading it as
+    /// failed. The accumulators were never touched by the cancel or the
+    /// failure, so every unit merged before still counts.
     pub fn uncancel(&self) -> Result<(), StoreError> {
-        let marker = self.dir.join("cancelled");
-        match fs::remove_file(&marker) {
-            Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(StoreError::Io { path: marker, source: e }),
-            _ => Ok(()),
+        for marker in ["cancelled", "failed"] {
+            let marker = self.dir.join(marker);
+            match fs::remove_file(&marker) {
+                Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                    return Err(StoreError::Io { path: marker, source: e });
+                }
+                _ => {}
+            }
         }
+        Ok(())
     }
 
     /// Removes the job's directory (record, accumulators, outputs) and

@@ -270,6 +270,46 @@ fn garbage_uploading_worker_is_blocked_and_its_unit_goes_elsewhere() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// The blocked-worker list lived only in memory: after a SIGKILL and a
+/// restart of `lux serve` a blocked worker was trusted again and could send
+/// `--max-failures` more garbage uploads. Now it is still blocked, with the
+/// same failures and reason, and a worker with one rejected upload keeps its count.
+#[test]
+fn blocked_workers_stay_blocked_after_the_coordinator_is_killed() {
+    let dir = temp_dir("blocked-restart");
+    let data = dir.join("data");
+    let port = free_port();
+    let flags = ["--max-failures", "2"];
+    let mut coordinator = start_coordinator(port, &data, &flags);
+    let job = submit(port, crate::local_render::SMALL);
+    let c = client(port);
+    let garbage = |worker: &str| {
+        let grant = lease(&c, worker).unwrap_or_else(|| panic!("{worker} was refused a lease"));
+        let a = c
+            .put_bytes_as(&format!("/v1/jobs/{job}/units/{}", grant.unit.index), b"garbage", Some(worker))
+            .expect("put");
+        assert_eq!(a.status, 422, "{}", error_text(&a));
+    };
+    garbage("mallory");
+    garbage("mallory");
+    garbage("flaky");
+    let before = status(port, &job)["blocked_workers"].clone();
+    assert_eq!(before.as_array().map(Vec::len), Some(1), "{before}");
+    assert_eq!(before[0]["worker"], "mallory");
+
+    coordinator.0.kill().expect("SIGKILL coordinator");
+    coordinator.0.wait().expect("reap");
+    coordinator = start_coordinator(port, &data, &flags);
+    assert_eq!(status(port, &job)["blocked_workers"], before, "the same workers, failures and reasons");
+    assert!(lease(&c, "mallory").is_none(), "a blocked worker gets no units after the restart");
+    garbage("flaky");
+    let after = status(port, &job)["blocked_workers"].clone();
+    let names: Vec<&str> = after.as_array().expect("list").iter().filter_map(|b| b["worker"].as_str()).collect();
+    assert_eq!(names, ["flaky", "mallory"], "flaky's first failure survived the restart: {after}");
+    drop(coordinator);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// A size-limited tmpfs mounted for the test, unmounted when dropped.
 struct Tmpfs(std::path::PathBuf);
 
