@@ -138,6 +138,21 @@ pub async fn run(
         tracing::info!(job = %entry.store.job.id, "finalising a job left complete by an earlier run");
         spawn_finalize(entry, state.coordinator.config().exr_precision);
     }
+    {
+        // Jobs paused by a full disk during finalisation try again once space is freed.
+        let coordinator = state.coordinator.clone();
+        tokio::spawn(async move {
+            let mut every = tokio::time::interval(crate::state::PAUSE_PROBE_INTERVAL);
+            loop {
+                every.tick().await;
+                let c = coordinator.clone();
+                let Ok(retry) = tokio::task::spawn_blocking(move || c.finalizations_to_retry()).await else { continue };
+                for entry in retry {
+                    spawn_finalize(entry, coordinator.config().exr_precision);
+                }
+            }
+        });
+    }
     if let Some(keep) = config.retention {
         let coordinator = state.coordinator.clone();
         tokio::spawn(async move {

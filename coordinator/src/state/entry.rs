@@ -8,8 +8,12 @@ use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 /// How often a paused job hands out one lease to probe whether its disk has
-/// room again (workers holding a traced unit also retry their uploads).
+/// room again (workers holding a traced unit also retry their uploads), and
+/// how often a job paused in finalisation checks for freed space.
 pub const PAUSE_PROBE_INTERVAL: Duration = Duration::from_secs(5);
+
+/// A job paused because its outputs did not fit, as its status says.
+pub const FINALIZE_DISK_FULL_REASON: &str = "data disk full during finalisation; waiting for space";
 
 #[derive(Debug)]
 struct EntryState {
@@ -20,6 +24,9 @@ struct EntryState {
     first_merge: Option<Instant>,
     /// Why the job is paused, and when it may lease its next probe unit.
     paused: Option<(String, Instant)>,
+    /// Set while a complete job waits for space to finalise again: the
+    /// data disk's free bytes after its last try (None when unreadable).
+    finalize_waiting: Option<Option<u64>>,
 }
 
 /// One job: its store and its phase.
@@ -45,7 +52,14 @@ impl JobEntry {
         };
         JobEntry {
             store,
-            state: Mutex::new(EntryState { phase, error: failed, merged_here: 0, first_merge: None, paused: None }),
+            state: Mutex::new(EntryState {
+                phase,
+                error: failed,
+                merged_here: 0,
+                first_merge: None,
+                paused: None,
+                finalize_waiting: None,
+            }),
         }
     }
 
@@ -111,10 +125,12 @@ impl JobEntry {
         }
     }
 
-    /// A write succeeded: a paused job renders again. Returns true if it was paused.
+    /// A write succeeded: a paused job renders again. Returns true if it was
+    /// paused. A job paused in finalisation has nothing left to render and
+    /// stays paused (see [`JobEntry::retry_finalizing`]).
     pub fn resume(&self) -> bool {
         let mut state = self.state.lock().expect("lock");
-        if state.phase == Phase::Paused {
+        if state.phase == Phase::Paused && state.finalize_waiting.is_none() {
             state.phase = Phase::Rendering;
             state.paused = None;
             true
@@ -146,6 +162,7 @@ impl JobEntry {
         let mut state = self.state.lock().expect("lock");
         if matches!(state.phase, Phase::Rendering | Phase::Paused) && self.store.is_complete() {
             state.paused = None;
+            state.finalize_waiting = None;
             state.phase = Phase::Finalizing;
             true
         } else {
@@ -153,10 +170,31 @@ impl JobEntry {
         }
     }
 
+    /// For a job paused because finalisation found the disk full: moves it
+    /// to Finalizing once the data disk has more free bytes than after the
+    /// last try (`free_bytes`: the disk's free bytes now, None when
+    /// unreadable, which retries). True if the caller must finalise it.
+    pub fn retry_finalizing(&self, free_bytes: Option<u64>) -> bool {
+        let waiting = self.state.lock().expect("lock").finalize_waiting;
+        match (waiting, free_bytes) {
+            (None, _) => false,
+            (Some(Some(before)), Some(now)) if now <= before => false,
+            _ => self.begin_finalizing(),
+        }
+    }
+
+    /// Whether the job waits for space to finalise.
+    pub fn waits_to_finalize(&self) -> bool {
+        self.state.lock().expect("lock").finalize_waiting.is_some()
+    }
+
     /// Writes the outputs into `out` (blocking; run it off the async
     /// runtime) and `render.json` last, with `extra` fields given the report
     /// and the finalisation's seconds; the job becomes `done`, or `failed`
-    /// with the reason.
+    /// with the reason. A full data disk (ENOSPC, EDQUOT) pauses the job
+    /// instead, keeping its store: when `out` is the job's own output
+    /// directory the half-written outputs are removed first (a user's
+    /// directory, as `lux render` writes, is left for the rerun to overwrite).
     pub fn finalize_into(
         &self,
         out: &Path,
@@ -170,11 +208,24 @@ impl JobEntry {
             write_render_record(out, &self.store, &report, record)?;
             Ok(report)
         });
+        let disk_full = result.as_ref().err().is_some_and(is_disk_full);
+        if disk_full && out == self.store.out_dir() {
+            // Before the phase changes, so a retry never races this removal.
+            if let Err(e) = std::fs::remove_dir_all(out) {
+                tracing::warn!(job = %self.store.job.id, error = %e, "could not remove the partial outputs");
+            }
+        }
         let mut state = self.state.lock().expect("lock");
         match &result {
             Ok(_) => {
                 tracing::info!(job = %self.store.job.id, seconds = started.elapsed().as_secs_f64(), "job finalised");
                 state.phase = Phase::Done;
+            }
+            Err(e) if disk_full => {
+                tracing::error!(job = %self.store.job.id, error = %e, "{FINALIZE_DISK_FULL_REASON}; job paused");
+                state.phase = Phase::Paused;
+                state.paused = Some((FINALIZE_DISK_FULL_REASON.to_string(), Instant::now() + PAUSE_PROBE_INTERVAL));
+                state.finalize_waiting = Some(free_bytes(self.store.dir()));
             }
             Err(e) => {
                 tracing::error!(job = %self.store.job.id, error = %e, "finalisation failed");
@@ -197,6 +248,7 @@ impl JobEntry {
             tracing::error!(job = %self.store.job.id, error = %e, "could not record the failure; a restart will retry the job");
         }
         state.paused = None;
+        state.finalize_waiting = None;
         state.phase = Phase::Failed;
         state.error = Some(reason.to_string());
         true
@@ -207,6 +259,7 @@ impl JobEntry {
         if matches!(state.phase, Phase::Rendering | Phase::Paused) {
             self.store.cancel()?;
             state.paused = None;
+            state.finalize_waiting = None;
             state.phase = Phase::Cancelled;
         }
         Ok(())
@@ -239,10 +292,21 @@ impl JobEntry {
             _ => {
                 state.phase = Phase::Cancelled;
                 state.paused = None;
+                state.finalize_waiting = None;
                 Ok(())
             }
         }
     }
+}
+
+/// Whether finalisation stopped because the data disk is full.
+fn is_disk_full(e: &FinalizeError) -> bool {
+    matches!(e, FinalizeError::Store(store) if store.is_disk_full())
+}
+
+/// Free bytes on the file system holding `dir`.
+pub fn free_bytes(dir: &Path) -> Option<u64> {
+    fs4::available_space(dir).ok()
 }
 
 /// Why a restart did not happen.

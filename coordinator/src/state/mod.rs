@@ -151,6 +151,17 @@ impl Coordinator {
         self.registry.list().into_iter().filter(|e| e.phase() == Phase::Finalizing).collect()
     }
 
+    /// Jobs paused because finalisation found the data disk full, for which
+    /// space was freed since: each is now finalising and the caller
+    /// finalises it again. Blocks (reads the disk's free space).
+    pub fn finalizations_to_retry(&self) -> Vec<Arc<JobEntry>> {
+        let waiting = self.registry.list().into_iter().filter(|e| e.waits_to_finalize());
+        waiting
+            .filter(|e| e.retry_finalizing(entry::free_bytes(e.store.dir())))
+            .inspect(|e| tracing::info!(job = %e.store.job.id, "space was freed; finalising again"))
+            .collect()
+    }
+
     fn find(&self, id: &str) -> Result<Arc<JobEntry>, OpError> {
         self.registry.get(id).ok_or_else(|| OpError::NotFound(format!("job {id} not found")))
     }

@@ -412,3 +412,64 @@ fn full_disk_pauses_the_job_and_it_resumes_when_space_is_freed() {
     drop(mount);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A full data disk during finalisation failed the job ("finalisation
+/// failed: … No space left on device") although its store was whole. Now:
+/// a complete job whose finalisation meets a full disk (a 24 MiB tmpfs
+/// filled to its last 64 KiB, then the coordinator restarted so it
+/// finalises the job left complete) is `paused` with the reason, its
+/// half-written outputs are removed and its accumulators kept whole; once
+/// the filler is deleted it finalises by itself, reaching `done` with the
+/// uninterrupted movie. Needs root (to mount); without it the test says so
+/// and does nothing.
+#[test]
+fn full_disk_during_finalisation_pauses_the_job_and_it_finishes_when_space_is_freed() {
+    let dir = temp_dir("diskfull-finalize");
+    let Some(mount) = Tmpfs::mount(&dir.join("disk"), "24m") else {
+        eprintln!("SKIPPED full_disk_during_finalisation…: cannot mount a tmpfs here (needs root)");
+        return;
+    };
+    let data = mount.0.join("data");
+    let port = free_port();
+    let small = crate::local_render::SMALL;
+    let mut coordinator = start_coordinator(port, &data, &[]);
+    let job = submit(port, small);
+    let worker = start_worker_with(port, FAST_WORKER);
+    wait_done(port, &job, Duration::from_secs(120));
+    drop(worker);
+    coordinator.0.kill().expect("SIGKILL coordinator");
+    coordinator.0.wait().expect("reap");
+    // The job's outputs never happened: the next start finalises it again.
+    let out = data.join("jobs").join(&job).join("out");
+    std::fs::remove_dir_all(&out).expect("remove outputs");
+    let filler = mount.0.join("filler");
+    fill_disk(&filler);
+    // Room for the lock file and little else: the outputs need far more.
+    let filled = std::fs::metadata(&filler).expect("filler").len();
+    std::fs::OpenOptions::new().write(true).open(&filler).expect("open").set_len(filled - 64 * 1024).expect("trim");
+    let stored = crate::cluster::snapshot_dir(&data.join("jobs").join(&job).join("acc"));
+
+    coordinator = start_coordinator(port, &data, &[]);
+    wait_for("the job to pause", Duration::from_secs(60), || status(port, &job)["phase"] == "paused");
+    let s = status(port, &job);
+    assert_eq!(s["paused_reason"], "data disk full during finalisation; waiting for space", "{s}");
+    assert_eq!(s["units_done"], s["units_total"], "{s}");
+    assert!(s["error"].is_null(), "{s}");
+    assert!(!out.exists(), "half-written outputs left: {:?}", std::fs::read_dir(&out).map(|d| d.count()));
+    assert!(temp_files(&data).is_empty(), "temporary files left: {:?}", temp_files(&data));
+    assert_eq!(
+        crate::cluster::snapshot_dir(&data.join("jobs").join(&job).join("acc")),
+        stored,
+        "the accumulators are kept as they were"
+    );
+    let a = client(port).get(&format!("/v1/jobs/{job}/outputs")).expect("outputs");
+    assert_eq!(a.status, 409, "no outputs while paused: {}", error_text(&a));
+
+    std::fs::remove_file(&filler).expect("free the space");
+    wait_done(port, &job, Duration::from_secs(60));
+    fetch(port, &job, &dir.join("fetched"));
+    assert_same_movie(&read_volume(&dir.join("fetched")), &local_reference(&dir, small));
+    drop(coordinator);
+    drop(mount);
+    let _ = std::fs::remove_dir_all(&dir);
+}
