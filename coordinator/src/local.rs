@@ -26,6 +26,9 @@ pub struct LocalOptions {
     /// Set (by SIGINT) to stop after the unit in hand: the render returns
     /// [`Interrupted`] with every traced unit merged.
     pub stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
+    /// Trace a short pilot first and print how long tracing will take
+    /// (`lux_common::estimate`) on stderr.
+    pub estimate: bool,
 }
 
 /// A render stopped by [`LocalOptions::stop`]; the store keeps what was merged.
@@ -46,6 +49,8 @@ pub struct LocalSummary {
     pub render_seconds: f64,
     pub finalize_seconds: f64,
     pub paths_per_second: f64,
+    /// The pilot's prediction of `render_seconds`, when it ran (see [`LocalOptions::estimate`]).
+    pub estimated_render_seconds: Option<f64>,
     pub peak_rss_bytes: Option<u64>,
     pub out: PathBuf,
     pub report: FinalReport,
@@ -82,6 +87,15 @@ pub fn render_local(
     let missing = job.missing_units();
     let (done_before, total) = job.progress();
     tracing::info!(job = %job.job.id, units = total, resumed = done_before, "rendering locally");
+    let estimate = match options.estimate && !missing.is_empty() {
+        true => {
+            let paths = missing.iter().map(|u| u.tile.pixel_count() as u64 * u.samples.count).sum();
+            let estimate = lux_common::estimate::estimate_trace(job.job.valid(), paths)?;
+            eprintln!("{}", estimate.describe());
+            Some(estimate)
+        }
+        false => None,
+    };
 
     let bar = if options.progress_bar { ProgressBar::new(total as u64) } else { ProgressBar::hidden() };
     bar.set_style(
@@ -132,7 +146,11 @@ pub fn render_local(
         finalize_time.set(finalize_seconds);
         serde_json::json!({
             "timings": { "render_seconds": render_seconds, "finalize_seconds": finalize_seconds },
-            "local": { "units_resumed": done_before, "camera_paths_traced_this_run": paths },
+            "local": {
+                "units_resumed": done_before,
+                "camera_paths_traced_this_run": paths,
+                "estimated_render_seconds": estimate.map(|e| e.seconds),
+            },
             "peak_rss_bytes": peak_rss.get(),
         })
     })?;
@@ -146,6 +164,7 @@ pub fn render_local(
         render_seconds,
         finalize_seconds,
         paths_per_second: if render_seconds > 0.0 { paths as f64 / render_seconds } else { 0.0 },
+        estimated_render_seconds: estimate.map(|e| e.seconds),
         peak_rss_bytes: peak_rss.get(),
         out: options.out.clone(),
         report,

@@ -32,6 +32,12 @@ pub fn submit(
         e => anyhow::anyhow!("submitting the job: {e}"),
     })?;
     println!("{}", status.id);
+    // A pilot on this machine's cores: the workers' total is the core-hours at this speed.
+    let job = prepared.spec.validate_with(prepared.resolver())?;
+    let s = &job.settings;
+    let paths = s.width() as u64 * s.height() as u64 * s.spp();
+    let estimate = lux_common::estimate::estimate_trace(&job, paths)?;
+    eprintln!("{} (measured here; workers of this speed together spend the core-hours)", estimate.describe());
     Ok(())
 }
 

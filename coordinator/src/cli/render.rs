@@ -62,6 +62,7 @@ pub fn render(args: &RenderArgs, given: &clap::ArgMatches) -> anyhow::Result<()>
         video: !args.no_video,
         progress_bar: !args.quiet && std::io::IsTerminal::is_terminal(&std::io::stderr()),
         stop: Some(interrupt_flag()?),
+        estimate: true,
     };
     let s = &spec.settings;
     eprintln!(
@@ -103,6 +104,13 @@ pub fn render(args: &RenderArgs, given: &clap::ArgMatches) -> anyhow::Result<()>
             "  {:.2} M camera paths/s, {} contributions dropped as non-finite",
             summary.paths_per_second / 1e6,
             summary.report.dropped_contributions
+        );
+    }
+    if let Some(estimated) = summary.estimated_render_seconds {
+        eprintln!(
+            "  tracing took {:.2} s; the pilot estimated {estimated:.2} s (actual / estimate = {:.2})",
+            summary.render_seconds,
+            summary.render_seconds / estimated.max(1e-9)
         );
     }
     if let Some(rss) = summary.peak_rss_bytes {
