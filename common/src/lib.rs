@@ -14,6 +14,7 @@ pub mod budget;
 pub mod bvh;
 pub mod camera;
 pub mod chunk;
+pub mod emitter_mask;
 pub mod estimator;
 pub mod filter;
 pub mod histogram;

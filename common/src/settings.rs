@@ -56,6 +56,15 @@ pub struct RenderSettingsSpec {
     /// left out when written, so those jobs keep their ids.
     #[serde(default = "Sampler::unspecified", skip_serializing_if = "Sampler::is_unspecified")]
     pub sampler: Sampler,
+    /// Stops added to the movie's automatic exposure (finalisation's rule,
+    /// named in render.json): +1 is twice as bright. Tracing ignores it; 0
+    /// is left out when written, so jobs without it keep their ids.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub exposure_stops: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 impl Default for RenderSettingsSpec {
@@ -74,6 +83,7 @@ impl Default for RenderSettingsSpec {
             seed: 1,
             auto_window: false,
             sampler: Sampler::default(),
+            exposure_stops: 0.0,
         }
     }
 }
@@ -90,6 +100,8 @@ pub const MAX_DEPTH: u32 = 1024;
 pub const MAX_DT_PS: f64 = 1e12;
 /// Largest accepted |t0|, picoseconds.
 pub const MAX_ABS_T0_PS: f64 = 1e15;
+/// Largest accepted |exposure_stops| (2^64 is far past any 8-bit frame).
+pub const MAX_EXPOSURE_STOPS: f64 = 64.0;
 /// Largest accepted pulse σ, picoseconds.
 pub const MAX_SIGMA_PS: f64 = 1e12;
 
@@ -135,6 +147,12 @@ impl RenderSettingsSpec {
             return err(
                 "sigma_ps",
                 format!("must be a finite number of picoseconds in [0, {MAX_SIGMA_PS:e}], got {}", self.sigma_ps),
+            );
+        }
+        if !(self.exposure_stops.is_finite() && self.exposure_stops.abs() <= MAX_EXPOSURE_STOPS) {
+            return err(
+                "exposure_stops",
+                format!("must be a finite number of stops within ±{MAX_EXPOSURE_STOPS}, got {}", self.exposure_stops),
             );
         }
         if self.max_depth == 0 || self.max_depth > MAX_DEPTH {
@@ -238,6 +256,8 @@ mod tests {
             ("t0_ps", RenderSettingsSpec { t0_ps: f64::INFINITY, ..Default::default() }),
             ("sigma_ps", RenderSettingsSpec { sigma_ps: -1.0, ..Default::default() }),
             ("max_depth", RenderSettingsSpec { max_depth: 0, ..Default::default() }),
+            ("exposure_stops", RenderSettingsSpec { exposure_stops: f64::NAN, ..Default::default() }),
+            ("exposure_stops", RenderSettingsSpec { exposure_stops: 65.0, ..Default::default() }),
         ];
         for (field, spec) in cases {
             let e = spec.validate().expect_err(field);

@@ -1,6 +1,6 @@
 //! The local render: coordinator and worker in one process, through the same store and chunk path as a cluster.
 
-use crate::finalize::{ExrPrecision, FinalReport};
+use crate::finalize::{ExrPrecision, FinalReport, MovieEncoder};
 use crate::job::JobSpec;
 use crate::state::{Coordinator, CoordinatorConfig, Registry};
 use crate::store::Store;
@@ -21,7 +21,7 @@ pub struct LocalOptions {
     /// The store; a re-run with the same job resumes from it.
     pub data: PathBuf,
     pub precision: ExrPrecision,
-    pub video: bool,
+    pub movie: MovieEncoder,
     pub progress_bar: bool,
     /// Set (by SIGINT) to stop after the unit in hand: the render returns
     /// [`Interrupted`] with every traced unit merged.
@@ -127,7 +127,7 @@ pub fn render_local(
     // a finished render) has no upload left to complete it.
     entry.begin_finalizing();
     let (peak_rss, finalize_time) = (std::cell::Cell::new(None), std::cell::Cell::new(0.0));
-    let report = entry.finalize_into(&options.out, options.precision, options.video, |_, finalize_seconds| {
+    let report = entry.finalize_into(&options.out, options.precision, options.movie, |_, finalize_seconds| {
         peak_rss.set(peak_rss_bytes());
         finalize_time.set(finalize_seconds);
         serde_json::json!({

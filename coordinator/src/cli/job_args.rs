@@ -80,6 +80,11 @@ pub struct JobArgs {
     /// Sample sequence: Owen-scrambled Sobol points, or independent random numbers.
     #[arg(long, env = "LUX_SAMPLER", value_enum, default_value_t = settings().sampler.into())]
     pub sampler: SamplerArg,
+    /// Stops added to the movie's automatic exposure (+1: twice as bright;
+    /// render.json names the automatic rule and its value).
+    #[arg(long = "exposure", value_name = "STOPS", env = "LUX_EXPOSURE", default_value_t = settings().exposure_stops,
+          allow_negative_numbers = true)]
+    pub exposure_stops: f64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -212,7 +217,7 @@ impl JobArgs {
             (@value $v:expr) => { $v };
             (@value $v:expr, $convert:expr) => { $convert($v) };
         }
-        flag!(width, height, spp, bins, dt_ps, t0_ps, sigma_ps, max_depth, seed, auto_window);
+        flag!(width, height, spp, bins, dt_ps, t0_ps, sigma_ps, max_depth, seed, auto_window, exposure_stops);
         flag!(pulse => PulseShape::from, estimator => Estimator::from, sampler => Sampler::from);
         let spec = JobSpec { scene, settings, tile: self.tile, batch_spp: self.batch_spp };
         let prepared = PreparedJob { spec, assets };

@@ -1,7 +1,7 @@
 //! `lux render` (and `lux` with no subcommand): a job traced and finalised in this process.
 
 use super::job_args::JobArgs;
-use crate::finalize::ExrPrecision;
+use crate::finalize::{ExrPrecision, MovieEncoder, find_ffmpeg};
 use crate::local::{LocalOptions, render_local};
 use anyhow::Context;
 use clap::Args;
@@ -23,7 +23,11 @@ pub struct RenderArgs {
     /// Write the per-bin EXR files as half floats (half the disk).
     #[arg(long, env = "LUX_HALF")]
     pub half: bool,
-    /// Do not encode video.mp4 even when ffmpeg is available.
+    /// Who encodes the movie video.mp4: in process (H.264, no tool needed),
+    /// ffmpeg (libx264, must be on PATH), or none.
+    #[arg(long, env = "LUX_MOVIE", value_enum, default_value_t = MovieEncoder::default().into())]
+    pub movie: MovieArg,
+    /// No video.mp4 (the same as --movie none).
     #[arg(long = "no-video", env = "LUX_NO_VIDEO")]
     pub no_video: bool,
     /// No progress bar.
@@ -51,7 +55,39 @@ pub(super) fn thread_pool(threads: Option<usize>) -> anyhow::Result<()> {
     Ok(())
 }
 
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum MovieArg {
+    H264,
+    Ffmpeg,
+    None,
+}
+
+impl From<MovieEncoder> for MovieArg {
+    fn from(e: MovieEncoder) -> MovieArg {
+        match e {
+            MovieEncoder::H264 => MovieArg::H264,
+            MovieEncoder::Ffmpeg => MovieArg::Ffmpeg,
+            MovieEncoder::None => MovieArg::None,
+        }
+    }
+}
+
+impl From<MovieArg> for MovieEncoder {
+    fn from(arg: MovieArg) -> MovieEncoder {
+        match arg {
+            MovieArg::H264 => MovieEncoder::H264,
+            MovieArg::Ffmpeg => MovieEncoder::Ffmpeg,
+            MovieArg::None => MovieEncoder::None,
+        }
+    }
+}
+
 pub fn render(args: &RenderArgs, given: &clap::ArgMatches) -> anyhow::Result<()> {
+    let movie = if args.no_video { MovieEncoder::None } else { args.movie.into() };
+    // Refused before any tracing: the render would end without the movie asked for.
+    if movie == MovieEncoder::Ffmpeg && find_ffmpeg().is_none() {
+        anyhow::bail!("--movie ffmpeg: no ffmpeg on PATH (--movie h264 encodes the movie without it)");
+    }
     thread_pool(args.threads)?;
     let prepared = args.job.prepare(given)?;
     let spec = &prepared.spec;
@@ -59,7 +95,7 @@ pub fn render(args: &RenderArgs, given: &clap::ArgMatches) -> anyhow::Result<()>
         out: args.out.clone(),
         data: args.data.clone().unwrap_or_else(|| args.out.join(".lux-store")),
         precision: if args.half { ExrPrecision::Half } else { ExrPrecision::Float },
-        video: !args.no_video,
+        movie,
         progress_bar: !args.quiet && std::io::IsTerminal::is_terminal(&std::io::stderr()),
         stop: Some(interrupt_flag()?),
     };
@@ -125,10 +161,10 @@ pub fn render(args: &RenderArgs, given: &clap::ArgMatches) -> anyhow::Result<()>
             freed as f64 / 1e6
         );
     }
-    match &summary.report.video {
-        Some(v) => eprintln!("  video: {}", v.display()),
-        None if args.no_video => {}
-        None => eprintln!("  no ffmpeg on PATH; to make the video run in {out}:\n    {}", summary.report.video_command),
+    match (&summary.report.video, &summary.report.movie_error) {
+        (Some(v), _) => eprintln!("  video: {}", v.display()),
+        (None, Some(e)) => eprintln!("  no video: {e}"),
+        (None, None) => {}
     }
     Ok(())
 }

@@ -8,6 +8,7 @@
 
 mod exr_bins;
 mod frames;
+mod h264;
 mod png;
 mod preview;
 mod record;
@@ -19,13 +20,14 @@ pub use exr_bins::ExrPrecision;
 pub use png::encode_png;
 pub use preview::preview_png;
 pub use record::write_render_record;
-pub use video::find_ffmpeg;
+pub use video::{MovieEncoder, find_ffmpeg};
 
 use crate::store::{JobStore, StoreError};
+use lux_common::emitter_mask::{EmitterMask, emitter_mask};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
-use tonemap::{LuminanceHistogram, exposure, luminance};
+use tonemap::{ExposureRule, LuminanceHistogram, luminance, movie_exposure};
 
 #[derive(Debug, thiserror::Error)]
 pub enum FinalizeError {
@@ -44,13 +46,22 @@ fn output_error(path: &Path, reason: impl ToString) -> FinalizeError {
 /// What finalisation measured and wrote.
 #[derive(Debug, Clone, Serialize)]
 pub struct FinalReport {
+    /// What multiplies radiance in the frames: `auto_exposure · 2^exposure_stops`.
     pub exposure: f64,
+    /// The automatic exposure, from `exposure_rule`.
+    pub auto_exposure: f64,
+    pub exposure_rule: ExposureRule,
+    pub exposure_stops: f64,
+    /// Pixels left out of the automatic exposure: they see an emitter.
+    pub emitter_pixels: usize,
     pub steady_exposure: f64,
     /// Sum over the frame of each bin's luminance (radiance, summed over pixels).
     pub energy_curve: Vec<f64>,
     pub frames: usize,
     pub dropped_contributions: u64,
     pub video: Option<PathBuf>,
+    /// Why the in-process encoder made no movie (the frames stand).
+    pub movie_error: Option<String>,
     /// The command that makes the video from the frames (printed when no ffmpeg was found).
     pub video_command: String,
 }
@@ -103,12 +114,12 @@ pub trait OutputWriter {
 }
 
 /// Writes every output of a complete job under `out`: the per-bin EXRs, the
-/// steady image, the tone-mapped frames and (with `video` and ffmpeg) the video.
+/// steady image, the tone-mapped frames and the movie (by `movie`).
 pub fn finalize(
     store: &JobStore,
     out: &Path,
     precision: ExrPrecision,
-    video: bool,
+    movie: MovieEncoder,
 ) -> Result<FinalReport, FinalizeError> {
     let (done, total) = store.progress();
     if done != total {
@@ -126,30 +137,38 @@ pub fn finalize(
         Box::new(exr_bins::ExrBins::new(precision)),
         Box::new(steady::SteadyImage::new(&frame)),
         Box::new(frames::Frames),
-        Box::new(video::Video { enabled: video }),
+        Box::new(video::Video { encoder: movie }),
     ];
     let mut energy = vec![0.0f64; frame.bins as usize];
-    let mut histogram = LuminanceHistogram::default();
+    let mask = emitter_mask(&store.job.scene, settings.width(), settings.height());
+    let (mut unmasked, mut all) = (LuminanceHistogram::default(), LuminanceHistogram::default());
     for shard in 0..store.shard_count() {
         let (first, count) = store.shard_range(shard);
         let planes = load_shard(store, &frame, shard, count as usize)?;
-        let measured: Vec<(f64, LuminanceHistogram)> = planes.par_chunks(frame.plane_len()).map(measure).collect();
-        for (b, (e, hist)) in measured.into_iter().enumerate() {
-            energy[first as usize + b] = e;
-            histogram.merge(&hist);
+        let measured: Vec<Measured> = planes.par_chunks(frame.plane_len()).map(|p| measure(p, &mask)).collect();
+        for (b, m) in measured.into_iter().enumerate() {
+            energy[first as usize + b] = m.energy;
+            unmasked.merge(&m.unmasked);
+            all.merge(&m.all);
         }
         let shard = Shard { first_bin: first, planes: &planes };
         for writer in &mut writers {
             writer.shard(&frame, &shard)?;
         }
     }
+    let exposure = movie_exposure(&unmasked, &all, settings.spec().exposure_stops);
     let mut report = FinalReport {
-        exposure: exposure(&histogram),
+        exposure: exposure.exposure,
+        auto_exposure: exposure.auto,
+        exposure_rule: exposure.rule,
+        exposure_stops: exposure.stops,
+        emitter_pixels: mask.count(),
         steady_exposure: 0.0,
         energy_curve: energy,
         frames: frame.bins as usize,
         dropped_contributions: store.dropped()?,
         video: None,
+        movie_error: None,
         video_command: String::new(),
     };
     for writer in &mut writers {
@@ -183,14 +202,25 @@ fn load_shard(store: &JobStore, frame: &Frame, shard: usize, count: usize) -> Re
     Ok(planes)
 }
 
-/// A bin's energy (luminance summed over the frame) and luminance histogram.
-fn measure(plane: &[f64]) -> (f64, LuminanceHistogram) {
-    let mut hist = LuminanceHistogram::default();
-    let mut energy = 0.0;
-    for px in plane.chunks_exact(3) {
+/// One bin's energy and luminance histograms.
+struct Measured {
+    /// Luminance summed over the frame.
+    energy: f64,
+    /// Luminance of the pixels that see no emitter.
+    unmasked: LuminanceHistogram,
+    /// Luminance of every pixel.
+    all: LuminanceHistogram,
+}
+
+fn measure(plane: &[f64], mask: &EmitterMask) -> Measured {
+    let mut m = Measured { energy: 0.0, unmasked: LuminanceHistogram::default(), all: LuminanceHistogram::default() };
+    for (px, &masked) in plane.chunks_exact(3).zip(mask.pixels()) {
         let y = luminance([px[0] as f32, px[1] as f32, px[2] as f32]);
-        energy += y;
-        hist.add(y);
+        m.energy += y;
+        m.all.add(y);
+        if !masked {
+            m.unmasked.add(y);
+        }
     }
-    (energy, hist)
+    m
 }

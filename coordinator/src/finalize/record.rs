@@ -27,10 +27,15 @@ pub fn write_render_record(
             "dropped_contributions": report.dropped_contributions,
         },
         "exposure": report.exposure,
+        "auto_exposure": report.auto_exposure,
+        "exposure_rule": report.exposure_rule,
+        "exposure_stops": report.exposure_stops,
+        "emitter_pixels": report.emitter_pixels,
         "steady_exposure": report.steady_exposure,
         "energy_curve": report.energy_curve,
         // Relative to the output folder, which may be fetched elsewhere.
         "video": report.video.as_deref().map(|v| v.strip_prefix(out).unwrap_or(v)),
+        "movie_error": report.movie_error,
     });
     if let (Some(map), serde_json::Value::Object(more)) = (record.as_object_mut(), extra) {
         map.extend(more);

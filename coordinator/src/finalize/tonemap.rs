@@ -104,6 +104,42 @@ pub fn exposure(histogram: &LuminanceHistogram) -> f64 {
     }
 }
 
+/// Which voxels set the movie's automatic exposure (named in render.json).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ExposureRule {
+    /// The [`EXPOSURE_QUANTILE`] of the voxels of pixels that see no emitter
+    /// (`lux_common::emitter_mask`): the light itself is left to saturate,
+    /// and the light it casts sets the exposure.
+    Q995WithoutEmitterPixels,
+    /// The same quantile over every voxel: when the pixels that see no
+    /// emitter are all black (or every pixel sees one).
+    Q995AllPixels,
+}
+
+/// The movie's exposure: the automatic one and the user's stops on top of it.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct MovieExposure {
+    /// What multiplies linear radiance before the curve: `auto · 2^stops`.
+    pub exposure: f64,
+    /// The automatic exposure, from `rule`.
+    pub auto: f64,
+    pub rule: ExposureRule,
+    /// Stops added to the automatic exposure (`--exposure`).
+    pub stops: f64,
+}
+
+/// The movie's exposure from the histogram of the voxels of unmasked pixels
+/// (`unmasked`) and of every voxel (`all`), plus `stops`.
+pub fn movie_exposure(unmasked: &LuminanceHistogram, all: &LuminanceHistogram, stops: f64) -> MovieExposure {
+    let (auto, rule) = if unmasked.quantile(EXPOSURE_QUANTILE).is_some() {
+        (exposure(unmasked), ExposureRule::Q995WithoutEmitterPixels)
+    } else {
+        (exposure(all), ExposureRule::Q995AllPixels)
+    };
+    MovieExposure { exposure: auto * stops.exp2(), auto, rule, stops }
+}
+
 /// Narkowicz's fit of the ACES filmic curve: a soft shoulder instead of
 /// clipping, so the bright emitter and faint wavefronts share one exposure.
 fn filmic(x: f64) -> f64 {
@@ -152,6 +188,26 @@ mod tests {
             let px = tone_map([(scale * 500.0) as f32; 3], e);
             assert!(px[0] > 30 && px[0] < 250, "scale {scale}: {px:?}");
         }
+    }
+
+    /// A few pixels of bright emitter no longer set the exposure when they are masked out.
+    #[test]
+    fn masked_emitter_does_not_set_the_exposure() {
+        let (mut unmasked, mut all) = (LuminanceHistogram::default(), LuminanceHistogram::default());
+        for i in 1..=1000 {
+            unmasked.add(i as f64 * 1e-3);
+            all.add(i as f64 * 1e-3);
+        }
+        for _ in 0..100 {
+            all.add(1e4);
+        }
+        let e = movie_exposure(&unmasked, &all, 0.0);
+        assert_eq!(e.rule, ExposureRule::Q995WithoutEmitterPixels);
+        // Within a histogram cell (1/8 stop) of 1 / 0.995.
+        assert!((e.exposure * 0.995 - 1.0).abs() < 0.1, "{e:?}");
+        assert!(movie_exposure(&unmasked, &all, 1.0).exposure == 2.0 * e.exposure);
+        let none = LuminanceHistogram::default();
+        assert_eq!(movie_exposure(&none, &all, 0.0).rule, ExposureRule::Q995AllPixels);
     }
 
     #[test]

@@ -101,12 +101,12 @@ impl AppState {
 pub(crate) fn spawn_finalize(entry: Arc<JobEntry>, precision: ExrPrecision) {
     tokio::task::spawn_blocking(move || {
         let out = entry.store.out_dir();
-        let video = crate::finalize::find_ffmpeg().is_some();
         // The outcome is the job's phase (done or failed with the reason), logged there.
         let _ = entry.finalize_into(
             &out,
             precision,
-            video,
+            // In process: the images carry no ffmpeg.
+            crate::finalize::MovieEncoder::H264,
             |_, seconds| serde_json::json!({ "timings": { "finalize_seconds": seconds } }),
         );
     });

@@ -1,6 +1,6 @@
 //! One job in the coordinator: its store and its phase, and the moves between phases.
 
-use crate::finalize::{ExrPrecision, FinalReport, FinalizeError, finalize, write_render_record};
+use crate::finalize::{ExrPrecision, FinalReport, FinalizeError, MovieEncoder, finalize, write_render_record};
 use crate::store::{JobStore, StoreError};
 use lux_api::wire::{JobStatus, Phase};
 use std::path::Path;
@@ -161,11 +161,11 @@ impl JobEntry {
         &self,
         out: &Path,
         precision: ExrPrecision,
-        video: bool,
+        movie: MovieEncoder,
         extra: impl FnOnce(&FinalReport, f64) -> serde_json::Value,
     ) -> Result<FinalReport, FinalizeError> {
         let started = Instant::now();
-        let result = finalize(&self.store, out, precision, video).and_then(|report| {
+        let result = finalize(&self.store, out, precision, movie).and_then(|report| {
             let record = extra(&report, started.elapsed().as_secs_f64());
             write_render_record(out, &self.store, &report, record)?;
             Ok(report)

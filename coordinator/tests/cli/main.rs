@@ -10,6 +10,7 @@ mod http;
 mod jobs;
 mod load;
 mod local_render;
+mod movie;
 mod openapi_schema;
 mod robust;
 mod support;

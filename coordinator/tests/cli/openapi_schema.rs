@@ -14,7 +14,8 @@ use lux_common::scene::{
     ShapeSpec, gilded_room_spec, sha256_hex,
 };
 use lux_common::settings::{
-    MAX_ABS_T0_PS, MAX_BINS, MAX_DEPTH, MAX_DT_PS, MAX_IMAGE_EDGE, MAX_SIGMA_PS, MAX_SPP, RenderSettingsSpec,
+    MAX_ABS_T0_PS, MAX_BINS, MAX_DEPTH, MAX_DT_PS, MAX_EXPOSURE_STOPS, MAX_IMAGE_EDGE, MAX_SIGMA_PS, MAX_SPP,
+    RenderSettingsSpec,
 };
 use serde_json::{Value, json};
 use std::collections::BTreeSet;
@@ -74,10 +75,11 @@ fn same(a: &Value, b: &Value) -> bool {
 }
 
 /// A settings value in which no field is skipped when written (`auto_window`
-/// is left out when false, `sampler` when independent), so its JSON names
-/// every field.
+/// is left out when false, `sampler` when independent, `exposure_stops`
+/// when 0), so its JSON names every field.
 fn settings_with_every_field() -> Value {
-    let spec = RenderSettingsSpec { auto_window: true, sampler: Sampler::Sobol, ..Default::default() };
+    let spec =
+        RenderSettingsSpec { auto_window: true, sampler: Sampler::Sobol, exposure_stops: 1.0, ..Default::default() };
     let v = serde_json::to_value(spec).expect("settings serialise");
     let default_keys = keys(&serde_json::to_value(RenderSettingsSpec::default()).expect("settings serialise"));
     assert!(keys(&v).is_superset(&default_keys));
@@ -112,6 +114,7 @@ fn settings_defaults_are_the_rust_defaults() {
     let mut expected = serde_json::to_value(RenderSettingsSpec::default()).expect("settings serialise");
     // Left out when false, so not in the JSON above.
     expected["auto_window"] = json!(absent.auto_window);
+    expected["exposure_stops"] = json!(absent.exposure_stops);
     expected["sampler"] = serde_json::to_value(absent.sampler).expect("sampler serialises");
     for field in keys(&settings_with_every_field()) {
         let documented = &property(settings, &field)["default"];
@@ -241,6 +244,7 @@ fn bounds_are_the_ones_validation_enforces() {
         ("dt_ps", 0.0, MAX_DT_PS, true),
         ("t0_ps", -MAX_ABS_T0_PS, MAX_ABS_T0_PS, false),
         ("sigma_ps", 0.0, MAX_SIGMA_PS, false),
+        ("exposure_stops", -MAX_EXPOSURE_STOPS, MAX_EXPOSURE_STOPS, false),
     ];
     for (field, min, max, exclusive) in number_bounds {
         check_bounds(field, property(settings, field), (json!(min), json!(max)), exclusive, |v| {
