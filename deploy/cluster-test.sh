@@ -136,6 +136,14 @@ log "restarted the coordinator on its volume: job $job reloaded at $after/$total
 "$lux" wait "$job" --timeout-s 600 "${client[@]}" 2> /dev/null || fail "job $job did not finish"
 log "job $job done; downloading its outputs"
 "$lux" fetch "$job" --out "$work/cluster" "${client[@]}"
+# The images carry no ffmpeg: the coordinator encodes the movie in process.
+[ -s "$work/cluster/video.mp4" ] || fail "the cluster job has no video.mp4"
+if command -v ffprobe > /dev/null; then
+  frames=$(ffprobe -v error -count_frames -select_streams v:0 -show_entries stream=nb_read_frames -of csv=p=0 \
+    "$work/cluster/video.mp4")
+  [ "$frames" = 100 ] || fail "the cluster job's video.mp4 has $frames frames, expected 100"
+  log "the cluster job's video.mp4: $frames H.264 frames"
+fi
 log "worker containers now: $(docker ps -a --filter "label=com.docker.compose.project=$project" \
   --filter "label=com.docker.compose.service=worker" --format '{{.Names}}={{.State}}' | sort | tr '\n' ' ')"
 

@@ -15,6 +15,8 @@ use std::io::{Seek, Write};
 pub const MOVIE_FPS: u32 = 30;
 /// A key frame every second, so a player can seek.
 const KEY_FRAME_EVERY: u32 = MOVIE_FPS;
+/// Smallest edge OpenH264 encodes (it refuses a frame under one macroblock).
+const MIN_EDGE: usize = 16;
 /// Target bits per pixel per frame: transient frames are mostly black with
 /// one sharp wavefront, which a rate of ~0.2 bit/pixel keeps without blocks.
 const BITS_PER_PIXEL: f64 = 0.2;
@@ -37,8 +39,9 @@ pub struct H264Movie<W: Write + Seek> {
     mp4: Option<mp4::Mp4Writer<W>>,
     /// Until the muxer exists.
     sink: Option<W>,
-    /// Image size, pixels, and the even size the encoder sees (4:2:0 chroma
-    /// needs even edges; an odd edge repeats its last row or column).
+    /// Image size, pixels, and the size the encoder sees: even (4:2:0
+    /// chroma) and at least [`MIN_EDGE`]; the padding repeats the last row
+    /// and column.
     width: usize,
     height: usize,
     even_width: usize,
@@ -58,7 +61,8 @@ impl<W: Write + Seek> std::fmt::Debug for H264Movie<W> {
 impl<W: Write + Seek> H264Movie<W> {
     /// A movie of `width × height` sRGB frames written into `sink`.
     pub fn new(sink: W, width: usize, height: usize) -> Result<Self, MovieError> {
-        let (even_width, even_height) = (width.div_ceil(2) * 2, height.div_ceil(2) * 2);
+        let pad = |v: usize| (v.div_ceil(2) * 2).max(MIN_EDGE);
+        let (even_width, even_height) = (pad(width), pad(height));
         let bps = (BITS_PER_PIXEL * (even_width * even_height) as f64 * MOVIE_FPS as f64).clamp(1e5, 2e9);
         let config = EncoderConfig::new()
             .rate_control_mode(RateControlMode::Off)
@@ -93,9 +97,9 @@ impl<W: Write + Seek> H264Movie<W> {
             let src = &rgb[y.min(self.height - 1) * w * 3..][..w * 3];
             let dst = &mut self.padded[y * ew * 3..][..ew * 3];
             dst[..w * 3].copy_from_slice(src);
-            if ew > w {
-                let last: [u8; 3] = [src[w * 3 - 3], src[w * 3 - 2], src[w * 3 - 1]];
-                dst[w * 3..].copy_from_slice(&last);
+            let last = [src[w * 3 - 3], src[w * 3 - 2], src[w * 3 - 1]];
+            for px in dst[w * 3..].chunks_exact_mut(3) {
+                px.copy_from_slice(&last);
             }
         }
         self.yuv.read_rgb8(RgbSliceU8::new(&self.padded, (ew, self.even_height)));
@@ -211,7 +215,14 @@ mod tests {
     /// Odd sizes (the CI's 47 × 35) encode: the edge is repeated to even.
     #[test]
     fn odd_sized_frames_encode_into_an_mp4() {
-        let (w, h) = (47, 35);
+        assert_eq!(encode_size(47, 35), (48, 36, 5));
+        // Under a macroblock: padded to 16.
+        assert_eq!(encode_size(13, 9), (16, 16, 5));
+        assert_eq!(encode_size(1, 1), (16, 16, 5));
+    }
+
+    /// The MP4 track's size and sample count after 5 frames of `w × h`.
+    fn encode_size(w: usize, h: usize) -> (u16, u16, u32) {
         let mut movie = H264Movie::new(std::io::Cursor::new(Vec::new()), w, h).expect("encoder");
         for f in 0..5u8 {
             let frame: Vec<u8> = (0..w * h * 3).map(|i| (i as u8).wrapping_mul(f)).collect();
@@ -220,6 +231,6 @@ mod tests {
         let bytes = movie.finish().expect("finish").into_inner();
         let reader = mp4::Mp4Reader::read_header(std::io::Cursor::new(&bytes), bytes.len() as u64).expect("an MP4");
         let track = reader.tracks().values().next().expect("one track");
-        assert_eq!((track.width(), track.height(), track.sample_count()), (48, 36, 5));
+        (track.width(), track.height(), track.sample_count())
     }
 }
