@@ -76,7 +76,7 @@ fn sees_emitter(scene: &Scene, mut ray: Ray) -> bool {
         let Some(hit) = scene.intersect(&ray, f64::INFINITY) else { return false };
         match scene.objects()[hit.object as usize].material {
             Material::Emitter { .. } => return true,
-            Material::Metal { fuzz, sides, .. } if fuzz == 0.0 => {
+            Material::Metal { fuzz: 0.0, sides, .. } => {
                 let n = hit.hit.normal;
                 if sides == Sides::Front && ray.dir.dot(hit.hit.shading_normal) > 0.0 {
                     return false; // the back of a one-sided mirror is black
