@@ -200,6 +200,29 @@ pub fn chunk_image(hist: &TileHistogram, info: &ChunkInfo, shard_bins: u32) -> R
     Ok(Image::from_layers(shared, layers))
 }
 
+/// Rounds every sum of `hist` to the 32-bit float its chunk would carry, as
+/// encoding then decoding would, without the EXR round trip: `lux render`
+/// merges its traced units this way, so its volume equals the one the same
+/// units make through chunks. Fails, leaving `hist` unusable, on a sum that
+/// [`encode_chunk`] or [`decode_chunk`] would refuse (beyond f32, or negative).
+pub fn round_as_chunk(hist: &mut TileHistogram) -> Result<(), ChunkError> {
+    let (width, stride, bins) = (hist.rect().width as usize, hist.pixel_stride(), hist.bins());
+    for (i, v) in hist.data_mut().iter_mut().enumerate() {
+        let f = *v as f32;
+        if !f.is_finite() || f < 0.0 {
+            let (px, k, c) = (i / stride, ((i % stride) / 3) as u32, i % 3);
+            let (x, y) = ((px % width) as u32, (px / width) as u32);
+            return Err(if f < 0.0 {
+                ChunkError::Negative { channel: channel_name(bins, k, c), x, y, value: f }
+            } else {
+                ChunkError::NotRepresentable { value: *v, x, y, bin: k }
+            });
+        }
+        *v = f as f64;
+    }
+    Ok(())
+}
+
 /// Decodes and checks a chunk against what the receiver expects.
 pub fn decode_chunk(bytes: &[u8], expected: &ChunkInfo) -> Result<TileHistogram, ChunkError> {
     // The exr crate reports malformed input as errors; the catch is a second

@@ -1,4 +1,5 @@
-//! The local render: coordinator and worker in one process, through the same store and chunk path as a cluster.
+//! The local render: coordinator and worker in one process, through the same store as a cluster (traced units are merged
+//! directly, without the chunk round trip).
 
 use crate::finalize::{ExrPrecision, FinalReport};
 use crate::job::JobSpec;
@@ -6,7 +7,6 @@ use crate::state::{Coordinator, CoordinatorConfig, Registry};
 use crate::store::Store;
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
-use lux_common::chunk::encode_chunk;
 use lux_common::histogram::TileHistogram;
 use lux_common::job::Unit;
 use lux_common::render::render_unit;
@@ -44,6 +44,9 @@ pub struct LocalSummary {
     pub units_resumed: usize,
     pub camera_paths_traced: u64,
     pub render_seconds: f64,
+    /// Of `render_seconds`, the time spent in `render_unit` (tracing alone):
+    /// the rest is this process's fixed cost per render.
+    pub trace_seconds: f64,
     pub finalize_seconds: f64,
     pub paths_per_second: f64,
     pub peak_rss_bytes: Option<u64>,
@@ -90,16 +93,17 @@ pub fn render_local(
     );
     bar.set_position(done_before as u64);
     let started = Instant::now();
-    let mut paths = 0u64;
-    // Tracing (all cores) overlaps with encoding and merging the previous
-    // unit on a second thread, as a worker and a coordinator would; the
-    // channel holds one traced unit, so memory stays at about two tiles.
+    let (mut paths, mut trace_seconds) = (0u64, 0.0);
+    // Tracing (all cores) overlaps with merging the previous unit on a
+    // second thread; the channel holds one traced unit, so memory stays at
+    // about two tiles. The histogram is merged as is, rounded as its chunk
+    // would be: encoding and decoding a ZIP'd EXR per unit was most of this
+    // process's fixed cost and changed nothing in the store.
     std::thread::scope(|scope| -> anyhow::Result<()> {
         let (sender, receiver) = std::sync::mpsc::sync_channel::<(Unit, TileHistogram)>(1);
         let ingester = scope.spawn(|| -> anyhow::Result<()> {
             for (unit, hist) in receiver {
-                let bytes = encode_chunk(&hist, &job.chunk_info(&unit), job.shard_bins())?;
-                coordinator.upload(&job.job.id, unit.index, &bytes, None)?;
+                coordinator.merge_traced(&job.job.id, unit.index, hist)?;
                 bar.inc(1);
             }
             Ok(())
@@ -108,7 +112,9 @@ pub fn render_local(
             if options.stop.as_ref().is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed)) {
                 break;
             }
+            let traced = Instant::now();
             let hist = render_unit(&job.job.scene, &job.job.settings, unit)?;
+            trace_seconds += traced.elapsed().as_secs_f64();
             paths += unit.tile.pixel_count() as u64 * unit.samples.count;
             if sender.send((*unit, hist)).is_err() {
                 break; // the ingester failed; its error is returned below
@@ -144,6 +150,7 @@ pub fn render_local(
         units_resumed: done_before,
         camera_paths_traced: paths,
         render_seconds,
+        trace_seconds,
         finalize_seconds,
         paths_per_second: if render_seconds > 0.0 { paths as f64 / render_seconds } else { 0.0 },
         peak_rss_bytes: peak_rss.get(),

@@ -86,8 +86,8 @@ pub fn render(args: &RenderArgs, given: &clap::ArgMatches) -> anyhow::Result<()>
     };
     let total = summary.render_seconds + summary.finalize_seconds;
     eprintln!(
-        "job {} done in {total:.1} s (tracing {:.1} s, finalising {:.1} s)",
-        summary.job_id, summary.render_seconds, summary.finalize_seconds
+        "job {} done in {total:.1} s (tracing {:.1} s, of which {:.1} s in the tracer; finalising {:.1} s)",
+        summary.job_id, summary.render_seconds, summary.trace_seconds, summary.finalize_seconds
     );
     if summary.units_resumed > 0 {
         eprintln!("  resumed: {} of {} units were already in the store", summary.units_resumed, summary.units_total);

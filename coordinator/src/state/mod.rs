@@ -21,7 +21,8 @@ pub use registry::Registry;
 
 use crate::finalize::{ExrPrecision, preview_png};
 use crate::job::JobSpec;
-use crate::store::{Ingest, StoreError, is_hash};
+use crate::store::{Ingest, JobStore, StoreError, is_hash};
+use lux_common::histogram::TileHistogram;
 use leases::LeaseTable;
 use lux_api::wire::{
     AssetStored, HeartbeatReply, JobStatus, LeaseGrant, MAX_WORKER_NAME_CHARS, OutputList, Phase, UploadStatus,
@@ -283,12 +284,32 @@ impl Coordinator {
     /// lease holder that may not have sent it); a full disk pauses the job.
     /// Blocks.
     pub fn upload(&self, id: &str, unit: u32, bytes: &[u8], worker: Option<&str>) -> Result<Uploaded, OpError> {
+        self.merge_with(id, unit, worker, |store| {
+            self.counters.chunk_bytes.fetch_add(bytes.len() as u64, Ordering::Relaxed);
+            store.ingest(unit, bytes)
+        })
+    }
+
+    /// A unit traced in this process (`lux render`), merged as its upload
+    /// would be but without encoding and decoding a chunk. Blocks.
+    pub fn merge_traced(&self, id: &str, unit: u32, hist: TileHistogram) -> Result<Uploaded, OpError> {
+        self.merge_with(id, unit, None, |store| store.merge_traced(unit, hist))
+    }
+
+    /// What an upload does around the store's merge: refusals, progress,
+    /// the unit's lease and losses, counters, and completion.
+    fn merge_with(
+        &self,
+        id: &str,
+        unit: u32,
+        worker: Option<&str>,
+        merge: impl FnOnce(&JobStore) -> Result<Ingest, StoreError>,
+    ) -> Result<Uploaded, OpError> {
         let entry = self.find(id)?;
         if entry.phase() == Phase::Cancelled {
             return Err(OpError::Conflict(format!("job {id} is cancelled")));
         }
-        self.counters.chunk_bytes.fetch_add(bytes.len() as u64, Ordering::Relaxed);
-        let ingest = match entry.store.ingest(unit, bytes) {
+        let ingest = match merge(&entry.store) {
             Ok(ingest) => ingest,
             Err(e) => return Err(self.refused(&entry, unit, worker, e)),
         };

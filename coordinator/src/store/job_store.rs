@@ -4,7 +4,8 @@ use super::accumulator::{Accumulator, AccumulatorHeader};
 use super::files::{atomic_write, io, replace_file};
 use super::{JobRecord, StoreError};
 use crate::job::Job;
-use lux_common::chunk::{ChunkInfo, decode_chunk};
+use lux_common::chunk::{ChunkError, ChunkInfo, decode_chunk, round_as_chunk};
+use lux_common::histogram::TileHistogram;
 use lux_common::job::Unit;
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -229,6 +230,33 @@ impl JobStore {
     /// Validates a chunk for unit `unit_index` and merges it into every
     /// shard that does not hold it yet. Bad chunks change nothing.
     pub fn ingest(&self, unit_index: u32, bytes: &[u8]) -> Result<Ingest, StoreError> {
+        let unit = self.mergeable_unit(unit_index)?;
+        // Validate before anything else, duplicates included: a bad body is
+        // an error even for a unit that is already merged.
+        let decoded = decode_chunk(bytes, &self.chunk_info(&unit))?;
+        self.merge(unit, &decoded)
+    }
+
+    /// Merges a unit traced in this process (`lux render`) without the chunk
+    /// round trip: its sums are rounded to f32 as its chunk would carry them
+    /// ([`round_as_chunk`]), so the store ends up with the same bytes as
+    /// [`JobStore::ingest`] of that chunk. Same bookkeeping, same crash safety.
+    pub fn merge_traced(&self, unit_index: u32, mut hist: TileHistogram) -> Result<Ingest, StoreError> {
+        let unit = self.mergeable_unit(unit_index)?;
+        if hist.rect() != unit.tile || hist.bins() != self.job.settings.bins().count() {
+            return Err(StoreError::Chunk(ChunkError::Malformed(format!(
+                "a histogram of {:?} × {} bins is not unit {unit_index}'s tile {:?} × {} bins",
+                hist.rect(),
+                hist.bins(),
+                unit.tile,
+                self.job.settings.bins().count()
+            ))));
+        }
+        round_as_chunk(&mut hist)?;
+        self.merge(unit, &hist)
+    }
+
+    fn mergeable_unit(&self, unit_index: u32) -> Result<Unit, StoreError> {
         let unit = *self.units.get(unit_index as usize).ok_or_else(|| StoreError::UnknownUnit {
             job: self.job.id.clone(),
             unit: unit_index,
@@ -237,9 +265,13 @@ impl JobStore {
         if self.is_cancelled() {
             return Err(StoreError::Cancelled(self.job.id.clone()));
         }
-        // Validate before anything else, duplicates included: a bad body is
-        // an error even for a unit that is already merged.
-        let decoded = decode_chunk(bytes, &self.chunk_info(&unit))?;
+        Ok(unit)
+    }
+
+    /// Adds a checked histogram of `unit` into every shard that lacks it,
+    /// under the tile's lock (merges of other tiles run meanwhile).
+    fn merge(&self, unit: Unit, decoded: &TileHistogram) -> Result<Ingest, StoreError> {
+        let unit_index = unit.index;
         if self.is_done(unit_index) {
             return Ok(Ingest::Duplicate);
         }
