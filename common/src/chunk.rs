@@ -336,6 +336,9 @@ fn decode_unguarded(bytes: &[u8], expected: &ChunkInfo) -> Result<TileHistogram,
         .all_channels()
         .all_layers()
         .all_attributes()
+        // One thread per chunk: a coordinator decodes many uploads at once,
+        // and exr's parallel reader built a thread pool for every chunk.
+        .non_parallel()
         .pedantic()
         .from_buffered(Cursor::new(bytes))
         .map_err(malformed)?;

@@ -138,3 +138,65 @@ fn extreme_radiance_renders_visibly() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A tiny 2-tile, 2-batch, 12-bin job in a store whose shards hold 5 bins
+/// (3 shards), created afresh under `name`.
+fn merge_job(name: &str) -> lux_coordinator::store::JobStore {
+    let dir = temp_dir(name);
+    // 16 × 8 pixels × 5 bins × 3 × 8 bytes: one full-frame shard is 5 bins.
+    let store = lux_coordinator::store::Store::with_shard_budget(&dir, 16 * 8 * 5 * 24).expect("store");
+    let mut spec = lux_common::job::JobSpec { tile: 8, batch_spp: Some(1), ..Default::default() };
+    (spec.settings.width, spec.settings.height, spec.settings.spp, spec.settings.bins) = (16, 8, 2, 12);
+    spec.settings.dt_ps = 1000.0;
+    let job = store.create_job(&spec).expect("job");
+    assert_eq!(job.shard_count(), 3);
+    job
+}
+
+/// `lux render` merges traced histograms without the chunk round trip; the
+/// store must still hold exactly what uploading each unit's chunk makes
+/// (the same f32-rounded sums, unit lists and dropped counts), or the local
+/// render would stop equalling the distributed one.
+#[test]
+fn a_traced_unit_merges_to_what_its_chunk_would() {
+    use lux_common::chunk::encode_chunk;
+    let (chunked, traced) = (merge_job("merge-chunked"), merge_job("merge-traced"));
+    assert_eq!(chunked.units().len(), 4);
+    for unit in chunked.units().to_vec() {
+        let hist = lux_common::render::render_unit(&chunked.job.scene, &chunked.job.settings, &unit).expect("render");
+        let chunk = encode_chunk(&hist, &chunked.chunk_info(&unit), chunked.shard_bins()).expect("encode");
+        assert_eq!(chunked.ingest(unit.index, &chunk).expect("ingest"), lux_coordinator::store::Ingest::Merged);
+        assert_eq!(traced.merge_traced(unit.index, hist.clone()).expect("merge"), lux_coordinator::store::Ingest::Merged);
+        assert_eq!(traced.merge_traced(unit.index, hist).expect("again"), lux_coordinator::store::Ingest::Duplicate);
+    }
+    assert!(traced.is_complete());
+    let mut nonzero = 0;
+    for shard in 0..3 {
+        for tile in 0..2 {
+            let a = chunked.read_accumulator(shard, tile).expect("read").expect("chunked accumulator");
+            let b = traced.read_accumulator(shard, tile).expect("read").expect("traced accumulator");
+            assert_eq!(a.header.units, b.header.units);
+            assert_eq!(a.header.dropped, b.header.dropped);
+            // Exact: both are the same f32 values added in the same order.
+            assert!(a.sums.iter().zip(&b.sums).all(|(x, y)| x.to_bits() == y.to_bits()), "shard {shard} tile {tile}");
+            nonzero += a.sums.iter().filter(|v| **v != 0.0).count();
+        }
+    }
+    assert!(nonzero > 0, "the comparison saw only zeros");
+}
+
+/// A traced sum a chunk could not carry (beyond f32) is refused as its
+/// chunk would be, and nothing is merged.
+#[test]
+fn a_traced_sum_beyond_f32_is_refused_and_changes_nothing() {
+    let job = merge_job("merge-beyond-f32");
+    let unit = job.units()[1];
+    let mut hist = lux_common::render::render_unit(&job.job.scene, &job.job.settings, &unit).expect("render");
+    hist.data_mut()[7] = 1e39;
+    let err = job.merge_traced(unit.index, hist).expect_err("beyond f32");
+    assert!(err.to_string().contains("does not fit a 32-bit float"), "{err}");
+    assert!(!job.is_done(unit.index));
+    for shard in 0..3 {
+        assert!(job.read_accumulator(shard, unit.index as usize % 2).expect("read").is_none());
+    }
+}
