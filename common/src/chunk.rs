@@ -346,6 +346,11 @@ fn decode_unguarded(bytes: &[u8], expected: &ChunkInfo) -> Result<TileHistogram,
     let mut hist = TileHistogram::new(tile, bins);
     let stride = hist.pixel_stride();
     let width = tile.width as usize;
+    // Each channel is checked whole (in channel order, so the first bad one
+    // is named), then copied in blocks of pixels: one channel at a time over
+    // the whole tile wrote one value per 4.8 KB pixel record (200 bins) and
+    // was most of the decoder's own time.
+    let mut sources: Vec<(usize, &[f32])> = Vec::new();
     for layer in image.layer_data.iter() {
         for channel in layer.channel_data.list.iter() {
             let name = channel.name.to_string();
@@ -356,16 +361,23 @@ fn decode_unguarded(bytes: &[u8], expected: &ChunkInfo) -> Result<TileHistogram,
             if samples.len() != tile.pixel_count() {
                 return Err(ChunkError::Malformed(format!("channel {name} has {} samples", samples.len())));
             }
-            let data = hist.data_mut();
-            for (i, &v) in samples.iter().enumerate() {
-                let (x, y) = ((i % width) as u32, (i / width) as u32);
-                if !v.is_finite() {
-                    return Err(ChunkError::NonFinite { channel: name, x, y });
-                }
-                if v < 0.0 {
-                    return Err(ChunkError::Negative { channel: name, x, y, value: v });
-                }
-                data[i * stride + k as usize * 3 + c] = v as f64;
+            if let Some(i) = samples.iter().position(|v| !v.is_finite() || *v < 0.0) {
+                let (x, y, v) = ((i % width) as u32, (i / width) as u32, samples[i]);
+                return Err(if v.is_finite() {
+                    ChunkError::Negative { channel: name, x, y, value: v }
+                } else {
+                    ChunkError::NonFinite { channel: name, x, y }
+                });
+            }
+            sources.push((k as usize * 3 + c, samples));
+        }
+    }
+    const BLOCK_PIXELS: usize = 64;
+    for (b, block) in hist.data_mut().chunks_mut(BLOCK_PIXELS * stride).enumerate() {
+        let first = b * BLOCK_PIXELS;
+        for (offset, samples) in &sources {
+            for (px, &v) in block.chunks_exact_mut(stride).zip(&samples[first..]) {
+                px[*offset] = v as f64;
             }
         }
     }

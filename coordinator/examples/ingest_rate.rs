@@ -4,7 +4,8 @@
 //!
 //! `cargo run --release -p lux-coordinator --example ingest_rate -- [WIDTH HEIGHT BINS BATCHES THREADS]`
 //! (default 640 480 200 4 2). Chunks are traced first (not timed) at 1 spp
-//! per unit, then ingested by THREADS threads, each taking whole tiles.
+//! per unit, then ingested by THREADS threads, each taking whole tiles. Prints units/s and
+//! the ingest threads' CPU time per unit.
 
 use lux_common::chunk::encode_chunk;
 use lux_common::render::render_unit;
@@ -40,15 +41,20 @@ fn main() {
     let bytes: usize = chunks.iter().map(|(_, c)| c.len()).sum();
     let tiles = job.job.tile_count() as usize;
     let started = Instant::now();
-    std::thread::scope(|s| {
-        for t in 0..threads as usize {
-            let (job, chunks) = (&job, &chunks);
-            s.spawn(move || {
-                for (unit, chunk) in chunks.iter().filter(|(u, _)| (*u as usize % tiles) % threads as usize == t) {
-                    job.ingest(*unit, chunk).expect("ingest");
-                }
-            });
-        }
+    let cpu: f64 = std::thread::scope(|s| {
+        let handles: Vec<_> = (0..threads as usize)
+            .map(|t| {
+                let (job, chunks) = (&job, &chunks);
+                s.spawn(move || {
+                    let cpu0 = thread_cpu_seconds();
+                    for (unit, chunk) in chunks.iter().filter(|(u, _)| (*u as usize % tiles) % threads as usize == t) {
+                        job.ingest(*unit, chunk).expect("ingest");
+                    }
+                    thread_cpu_seconds() - cpu0
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().expect("ingest thread")).sum()
     });
     let secs = started.elapsed().as_secs_f64();
     assert!(job.is_complete());
@@ -60,5 +66,20 @@ fn main() {
         chunks.len() as f64 / secs,
         bytes as f64 / 1e6 / secs
     );
+    println!(
+        "ingest CPU (user + sys of the ingest threads): {cpu:.2} s, {:.1} ms per unit",
+        cpu * 1e3 / chunks.len() as f64
+    );
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// User + system CPU seconds of the calling thread (Linux, 100 ticks per
+/// second as the kernel reports them in /proc): the machine is shared, so
+/// wall time alone mixes in other processes.
+fn thread_cpu_seconds() -> f64 {
+    let stat = std::fs::read_to_string("/proc/thread-self/stat").unwrap_or_default();
+    // Fields after the command name, which is in parentheses and may hold spaces.
+    let rest = stat.rsplit_once(')').map(|(_, r)| r).unwrap_or("");
+    let field = |n: usize| rest.split_whitespace().nth(n).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+    (field(11) + field(12)) / 100.0
 }
