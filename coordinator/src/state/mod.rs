@@ -22,11 +22,11 @@ pub use registry::Registry;
 use crate::finalize::{ExrPrecision, preview_png};
 use crate::job::JobSpec;
 use crate::store::{Ingest, JobStore, StoreError, is_hash};
-use lux_common::histogram::TileHistogram;
 use leases::LeaseTable;
 use lux_api::wire::{
     AssetStored, HeartbeatReply, JobStatus, LeaseGrant, MAX_WORKER_NAME_CHARS, OutputList, Phase, UploadStatus,
 };
+use lux_common::histogram::TileHistogram;
 use lux_common::mesh::{MeshData, MeshFormat};
 use lux_common::scene::sha256_hex;
 use quarantine::LossLedger;

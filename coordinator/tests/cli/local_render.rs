@@ -166,7 +166,10 @@ fn a_traced_unit_merges_to_what_its_chunk_would() {
         let hist = lux_common::render::render_unit(&chunked.job.scene, &chunked.job.settings, &unit).expect("render");
         let chunk = encode_chunk(&hist, &chunked.chunk_info(&unit), chunked.shard_bins()).expect("encode");
         assert_eq!(chunked.ingest(unit.index, &chunk).expect("ingest"), lux_coordinator::store::Ingest::Merged);
-        assert_eq!(traced.merge_traced(unit.index, hist.clone()).expect("merge"), lux_coordinator::store::Ingest::Merged);
+        assert_eq!(
+            traced.merge_traced(unit.index, hist.clone()).expect("merge"),
+            lux_coordinator::store::Ingest::Merged
+        );
         assert_eq!(traced.merge_traced(unit.index, hist).expect("again"), lux_coordinator::store::Ingest::Duplicate);
     }
     assert!(traced.is_complete());
