@@ -200,6 +200,29 @@ pub fn chunk_image(hist: &TileHistogram, info: &ChunkInfo, shard_bins: u32) -> R
     Ok(Image::from_layers(shared, layers))
 }
 
+/// Rounds every sum of `hist` to the 32-bit float its chunk would carry, as
+/// encoding then decoding would, without the EXR round trip: `lux render`
+/// merges its traced units this way, so its volume equals the one the same
+/// units make through chunks. Fails, leaving `hist` unusable, on a sum that
+/// [`encode_chunk`] or [`decode_chunk`] would refuse (beyond f32, or negative).
+pub fn round_as_chunk(hist: &mut TileHistogram) -> Result<(), ChunkError> {
+    let (width, stride, bins) = (hist.rect().width as usize, hist.pixel_stride(), hist.bins());
+    for (i, v) in hist.data_mut().iter_mut().enumerate() {
+        let f = *v as f32;
+        if !f.is_finite() || f < 0.0 {
+            let (px, k, c) = (i / stride, ((i % stride) / 3) as u32, i % 3);
+            let (x, y) = ((px % width) as u32, (px / width) as u32);
+            return Err(if f < 0.0 {
+                ChunkError::Negative { channel: channel_name(bins, k, c), x, y, value: f }
+            } else {
+                ChunkError::NotRepresentable { value: *v, x, y, bin: k }
+            });
+        }
+        *v = f as f64;
+    }
+    Ok(())
+}
+
 /// Decodes and checks a chunk against what the receiver expects.
 pub fn decode_chunk(bytes: &[u8], expected: &ChunkInfo) -> Result<TileHistogram, ChunkError> {
     // The exr crate reports malformed input as errors; the catch is a second
@@ -313,6 +336,9 @@ fn decode_unguarded(bytes: &[u8], expected: &ChunkInfo) -> Result<TileHistogram,
         .all_channels()
         .all_layers()
         .all_attributes()
+        // One thread per chunk: a coordinator decodes many uploads at once,
+        // and exr's parallel reader built a thread pool for every chunk.
+        .non_parallel()
         .pedantic()
         .from_buffered(Cursor::new(bytes))
         .map_err(malformed)?;
@@ -320,6 +346,11 @@ fn decode_unguarded(bytes: &[u8], expected: &ChunkInfo) -> Result<TileHistogram,
     let mut hist = TileHistogram::new(tile, bins);
     let stride = hist.pixel_stride();
     let width = tile.width as usize;
+    // Each channel is checked whole (in channel order, so the first bad one
+    // is named), then copied in blocks of pixels: one channel at a time over
+    // the whole tile wrote one value per 4.8 KB pixel record (200 bins) and
+    // was most of the decoder's own time.
+    let mut sources: Vec<(usize, &[f32])> = Vec::new();
     for layer in image.layer_data.iter() {
         for channel in layer.channel_data.list.iter() {
             let name = channel.name.to_string();
@@ -330,16 +361,23 @@ fn decode_unguarded(bytes: &[u8], expected: &ChunkInfo) -> Result<TileHistogram,
             if samples.len() != tile.pixel_count() {
                 return Err(ChunkError::Malformed(format!("channel {name} has {} samples", samples.len())));
             }
-            let data = hist.data_mut();
-            for (i, &v) in samples.iter().enumerate() {
-                let (x, y) = ((i % width) as u32, (i / width) as u32);
-                if !v.is_finite() {
-                    return Err(ChunkError::NonFinite { channel: name, x, y });
-                }
-                if v < 0.0 {
-                    return Err(ChunkError::Negative { channel: name, x, y, value: v });
-                }
-                data[i * stride + k as usize * 3 + c] = v as f64;
+            if let Some(i) = samples.iter().position(|v| !v.is_finite() || *v < 0.0) {
+                let (x, y, v) = ((i % width) as u32, (i / width) as u32, samples[i]);
+                return Err(if v.is_finite() {
+                    ChunkError::Negative { channel: name, x, y, value: v }
+                } else {
+                    ChunkError::NonFinite { channel: name, x, y }
+                });
+            }
+            sources.push((k as usize * 3 + c, samples));
+        }
+    }
+    const BLOCK_PIXELS: usize = 64;
+    for (b, block) in hist.data_mut().chunks_mut(BLOCK_PIXELS * stride).enumerate() {
+        let first = b * BLOCK_PIXELS;
+        for (offset, samples) in &sources {
+            for (px, &v) in block.chunks_exact_mut(stride).zip(&samples[first..]) {
+                px[*offset] = v as f64;
             }
         }
     }
