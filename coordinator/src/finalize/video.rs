@@ -62,6 +62,7 @@ fn encode_h264(frame: &Frame) -> Result<PathBuf, Skipped> {
     let target = frame.out.join(VIDEO_FILE);
     let partial = frame.out.join(format!(".{VIDEO_FILE}.partial"));
     let out_err = |e: &dyn std::fmt::Display| Skipped::Output(output_error(&target, e));
+    let started = std::time::Instant::now();
     let result = (|| {
         let file = std::fs::File::create(&partial).map_err(|e| out_err(&e))?;
         let mut movie =
@@ -78,6 +79,8 @@ fn encode_h264(frame: &Frame) -> Result<PathBuf, Skipped> {
     })();
     if result.is_err() {
         let _ = std::fs::remove_file(&partial);
+    } else {
+        tracing::info!(frames = frame.bins, seconds = started.elapsed().as_secs_f64(), "movie encoded");
     }
     result.map(|()| target)
 }
