@@ -69,7 +69,8 @@ pub enum Phase {
     Rendering,
     /// The data disk is full: uploads are refused (507) and no units are
     /// leased but a probe; rendering resumes by itself after the next upload
-    /// that fits.
+    /// that fits. A complete job whose finalisation found the disk full is
+    /// paused too, and finalised again once space is freed.
     Paused,
     /// Every unit is merged; outputs are being written.
     Finalizing,
