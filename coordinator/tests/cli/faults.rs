@@ -450,7 +450,11 @@ fn full_disk_during_finalisation_pauses_the_job_and_it_finishes_when_space_is_fr
     let stored = crate::cluster::snapshot_dir(&data.join("jobs").join(&job).join("acc"));
 
     coordinator = start_coordinator(port, &data, &[]);
-    wait_for("the job to pause", Duration::from_secs(60), || status(port, &job)["phase"] == "paused");
+    wait_for("the job to pause", Duration::from_secs(60), || {
+        let s = status(port, &job);
+        assert_ne!(s["phase"], "failed", "a full disk during finalisation failed the job: {s}");
+        s["phase"] == "paused"
+    });
     let s = status(port, &job);
     assert_eq!(s["paused_reason"], "data disk full during finalisation; waiting for space", "{s}");
     assert_eq!(s["units_done"], s["units_total"], "{s}");
