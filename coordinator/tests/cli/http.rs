@@ -379,7 +379,11 @@ fn last_unit_merged_after_the_client_hung_up_still_finalises() {
             }
             let waited = hung_up.elapsed();
             if st["units_done"] == 1 {
-                assert!(waited < Duration::from_secs(20), "all units merged but the job is not finalised: {st}");
+                // The failure this pins is a job that never finalises; the
+                // deadline only bounds the wait. Finalising 3000 bins (EXRs,
+                // frames, the movie) took over 20 s with the whole suite
+                // running on 2 loaded cores, so the bound is generous.
+                assert!(waited < Duration::from_secs(120), "all units merged but the job is not finalised: {st}");
             } else if waited > Duration::from_secs(3) {
                 break; // hung up before the merge began: nothing merged, try a later hang-up
             }
