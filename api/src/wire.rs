@@ -185,3 +185,50 @@ pub struct Deleted {
     /// Bytes the job's store (accumulators and outputs) held on the data disk.
     pub freed_bytes: u64,
 }
+
+/// `GET /v1/jobs/{id}/energy` answer: the energy curve of what is merged so
+/// far (each tile's sums divided by the samples it holds, as the early preview does).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LiveEnergy {
+    pub units_done: usize,
+    pub units_total: usize,
+    /// Start of bin 0, picoseconds.
+    pub t0_ps: f64,
+    /// Width of one bin, picoseconds.
+    pub dt_ps: f64,
+    /// Per bin: luminance summed over the frame (the finished job's `energy_curve`, estimated).
+    pub energy: Vec<f64>,
+    /// The bin with the most energy, absent until a unit is merged.
+    pub brightest_bin: Option<u32>,
+}
+
+/// One lease a worker holds, in `GET /v1/workers`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WorkerLease {
+    pub lease: String,
+    pub job: String,
+    pub unit: u32,
+    /// Seconds since the lease was granted or last renewed.
+    pub heartbeat_age_s: f64,
+    /// Seconds until the lease expires without a heartbeat.
+    pub expires_in_s: f64,
+}
+
+/// A job that no longer leases to a worker, in `GET /v1/workers`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WorkerBlock {
+    pub job: String,
+    /// Rejected uploads of this worker for this job.
+    pub failures: u32,
+    /// The last rejection's message.
+    pub reason: String,
+}
+
+/// `GET /v1/workers` item: a worker this coordinator knows of (it holds a
+/// lease or is blocked by a job; workers are stateless, so an idle one is not known).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WorkerView {
+    pub worker: String,
+    pub leases: Vec<WorkerLease>,
+    pub blocked: Vec<WorkerBlock>,
+}

@@ -8,6 +8,7 @@
 
 mod exr_bins;
 mod frames;
+pub mod live;
 mod png;
 mod preview;
 mod record;

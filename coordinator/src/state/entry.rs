@@ -26,6 +26,8 @@ struct EntryState {
 #[derive(Debug)]
 pub struct JobEntry {
     pub store: JobStore,
+    /// The dashboard's views of the partial volume (caches).
+    pub live: crate::finalize::live::LiveView,
     state: Mutex<EntryState>,
 }
 
@@ -45,6 +47,7 @@ impl JobEntry {
         };
         JobEntry {
             store,
+            live: Default::default(),
             state: Mutex::new(EntryState { phase, error: failed, merged_here: 0, first_merge: None, paused: None }),
         }
     }

@@ -172,6 +172,16 @@ impl LeaseTable {
         out
     }
 
+    /// Every live lease (in no particular order).
+    pub fn leases(&self) -> impl Iterator<Item = &Lease> {
+        self.leases.values()
+    }
+
+    /// Every (job, blocked worker) pair.
+    pub fn blocked_everywhere(&self) -> Vec<(String, BlockedWorker)> {
+        self.failures.keys().flat_map(|job| self.blocked(job).into_iter().map(move |b| (job.clone(), b))).collect()
+    }
+
     fn remove(&mut self, id: &str) {
         if let Some(l) = self.leases.remove(id) {
             if let Some(units) = self.by_unit.get_mut(&l.job) {

@@ -19,12 +19,14 @@ pub use entry::{JobEntry, PAUSE_PROBE_INTERVAL};
 pub use manage::Submitted;
 pub use registry::Registry;
 
+use crate::finalize::live::MAX_PREVIEW_WIDTH;
 use crate::finalize::{ExrPrecision, preview_png};
 use crate::job::JobSpec;
 use crate::store::{Ingest, StoreError, is_hash};
 use leases::LeaseTable;
 use lux_api::wire::{
-    AssetStored, HeartbeatReply, JobStatus, LeaseGrant, MAX_WORKER_NAME_CHARS, OutputList, Phase, UploadStatus,
+    AssetStored, HeartbeatReply, JobStatus, LeaseGrant, LiveEnergy, MAX_WORKER_NAME_CHARS, OutputList, Phase,
+    UploadStatus, WorkerBlock, WorkerLease, WorkerView,
 };
 use lux_common::mesh::{MeshData, MeshFormat};
 use lux_common::scene::sha256_hex;
@@ -366,6 +368,72 @@ impl Coordinator {
     pub fn preview(&self, id: &str) -> Result<Option<Vec<u8>>, OpError> {
         let entry = self.find(id)?;
         Ok(preview_png(&entry.store)?)
+    }
+
+    /// The energy curve of what job `id` has merged so far. Blocks.
+    pub fn energy(&self, id: &str) -> Result<LiveEnergy, OpError> {
+        let entry = self.find(id)?;
+        let curve = entry.live.energy(&entry.store)?;
+        let (units_done, units_total) = entry.store.progress();
+        let bins = entry.store.job.settings.bins();
+        Ok(LiveEnergy {
+            units_done,
+            units_total,
+            t0_ps: bins.t0_s() * 1e12,
+            dt_ps: bins.dt_s() * 1e12,
+            energy: curve.energy,
+            brightest_bin: curve.brightest_bin,
+        })
+    }
+
+    /// A PNG of time bin `bin` of what job `id` has merged so far, at the
+    /// job's one exposure, at most `max_width` pixels wide (clamped to
+    /// [`MAX_PREVIEW_WIDTH`]); `None` until a unit is merged. Blocks.
+    pub fn bin_preview(&self, id: &str, bin: u32, max_width: Option<u32>) -> Result<Option<Vec<u8>>, OpError> {
+        let entry = self.find(id)?;
+        let bins = entry.store.job.settings.bins().count();
+        if bin >= bins {
+            return Err(OpError::NotFound(format!("job {id} has bins 0..{bins}; there is no bin {bin}")));
+        }
+        let width = max_width.unwrap_or(MAX_PREVIEW_WIDTH).clamp(1, MAX_PREVIEW_WIDTH);
+        Ok(entry.live.bin_png(&entry.store, bin, width)?)
+    }
+
+    /// The workers holding leases or blocked by a job, by name.
+    pub fn workers(&self) -> Vec<WorkerView> {
+        let now = Instant::now();
+        let table = self.leases.lock().expect("lock");
+        let ttl = table.ttl();
+        let mut by_name: std::collections::BTreeMap<String, WorkerView> = Default::default();
+        for lease in table.leases() {
+            let left = lease.expires.saturating_duration_since(now);
+            let w = by_name.entry(lease.worker.clone()).or_insert_with(|| WorkerView {
+                worker: lease.worker.clone(),
+                leases: Vec::new(),
+                blocked: Vec::new(),
+            });
+            w.leases.push(WorkerLease {
+                lease: lease.id.clone(),
+                job: lease.job.clone(),
+                unit: lease.unit.index,
+                heartbeat_age_s: ttl.saturating_sub(left).as_secs_f64(),
+                expires_in_s: left.as_secs_f64(),
+            });
+        }
+        for (job, b) in table.blocked_everywhere() {
+            let w = by_name.entry(b.worker.clone()).or_insert_with(|| WorkerView {
+                worker: b.worker.clone(),
+                leases: Vec::new(),
+                blocked: Vec::new(),
+            });
+            w.blocked.push(WorkerBlock { job, failures: b.failures, reason: b.reason });
+        }
+        let mut out: Vec<WorkerView> = by_name.into_values().collect();
+        for w in &mut out {
+            w.leases.sort_by(|a, b| (&a.job, a.unit).cmp(&(&b.job, b.unit)));
+            w.blocked.sort_by(|a, b| a.job.cmp(&b.job));
+        }
+        out
     }
 
     /// The output directory of a done job.

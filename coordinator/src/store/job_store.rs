@@ -305,6 +305,22 @@ impl JobStore {
         }
     }
 
+    /// The header of the accumulator of (shard, tile), if any unit has reached it (its data is not read).
+    pub fn read_accumulator_header(
+        &self,
+        shard: usize,
+        tile: usize,
+    ) -> Result<Option<AccumulatorHeader>, StoreError> {
+        let path = self.accumulator_path(shard, tile);
+        match fs::File::open(&path) {
+            Ok(file) => Accumulator::read_header(std::io::BufReader::new(file))
+                .map(Some)
+                .map_err(|source| StoreError::Accumulator { path, source }),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+            Err(e) => Err(StoreError::Io { path, source: e }),
+        }
+    }
+
     /// Total dropped contributions of merged units.
     pub fn dropped(&self) -> Result<u64, StoreError> {
         let mut total = 0;

@@ -1,0 +1,215 @@
+//! Live views of a job's partial volume for the dashboard: the energy curve, one exposure for every bin, and one bin's preview.
+//!
+//! None of them loads the volume: the energy curve is kept per tile and a
+//! tile is re-read only when a unit lands in it; a bin's preview and the
+//! exposure read the one time-bin shard that holds their bin.
+
+use super::png::encode_png;
+use super::tonemap::{LuminanceHistogram, exposure, luminance};
+use super::{FinalizeError, output_error};
+use crate::store::{Accumulator, AccumulatorHeader, JobStore};
+use std::sync::Mutex;
+
+/// Widest bin preview served, pixels: the browser loads one such image per
+/// scrubber position, so a 1920-wide job is halved.
+pub const MAX_PREVIEW_WIDTH: u32 = 1024;
+
+/// One tile's contribution to the energy curve, and the units it was computed from.
+#[derive(Debug)]
+struct TileEnergy {
+    /// The units in the tile's last shard: ingest merges a unit into the
+    /// shards in order, so this changes last.
+    units: Vec<u32>,
+    /// Per bin of the job: the tile's luminance sum divided by its samples.
+    energy: Vec<f64>,
+}
+
+/// The job's exposure for bin previews, and what it was computed from.
+#[derive(Debug, Clone, Copy)]
+struct ExposureAt {
+    units_done: usize,
+    exposure: f64,
+}
+
+/// The energy curve of the merged units and the brightest bin.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EnergyCurve {
+    pub energy: Vec<f64>,
+    pub brightest_bin: Option<u32>,
+}
+
+/// Caches of one job's live views (kept with the job, rebuilt on demand).
+#[derive(Debug, Default)]
+pub struct LiveView {
+    tiles: Mutex<Vec<Option<TileEnergy>>>,
+    exposure: Mutex<Option<ExposureAt>>,
+}
+
+/// Samples per pixel in an accumulator: those of the units it holds.
+fn samples_in(store: &JobStore, header: &AccumulatorHeader) -> u64 {
+    let units = store.units();
+    header.units.iter().filter_map(|&u| units.get(u as usize)).map(|u| u.samples.count).sum()
+}
+
+/// Per bin of `acc`: its luminance summed over the tile, per sample.
+fn tile_bin_energy(acc: &Accumulator, samples: u64) -> Vec<f64> {
+    let k = acc.header.bin_count as usize;
+    let mut energy = vec![0.0; k];
+    if samples == 0 || k == 0 {
+        return energy;
+    }
+    for px in acc.sums.chunks_exact(k * 3) {
+        for (b, e) in energy.iter_mut().enumerate() {
+            let c = &px[b * 3..b * 3 + 3];
+            *e += luminance([c[0] as f32, c[1] as f32, c[2] as f32]);
+        }
+    }
+    energy.iter_mut().for_each(|e| *e /= samples as f64);
+    energy
+}
+
+impl LiveView {
+    /// The energy curve of what is merged so far. Reads one header per
+    /// tile, and every shard of the tiles that changed since the last call.
+    pub fn energy(&self, store: &JobStore) -> Result<EnergyCurve, FinalizeError> {
+        let bins = store.job.settings.bins().count() as usize;
+        let tile_count = store.job.tile_count() as usize;
+        let last_shard = store.shard_count() - 1;
+        let mut tiles = self.tiles.lock().expect("lock");
+        tiles.resize_with(tile_count, || None);
+        for (tile, cached) in tiles.iter_mut().enumerate() {
+            let Some(header) = store.read_accumulator_header(last_shard, tile)? else {
+                *cached = None;
+                continue;
+            };
+            if cached.as_ref().is_some_and(|c| c.units == header.units) {
+                continue;
+            }
+            let mut energy = vec![0.0; bins];
+            for shard in 0..store.shard_count() {
+                let Some(acc) = store.read_accumulator(shard, tile)? else { continue };
+                let first = acc.header.first_bin as usize;
+                for (b, e) in tile_bin_energy(&acc, samples_in(store, &acc.header)).into_iter().enumerate() {
+                    if let Some(slot) = energy.get_mut(first + b) {
+                        *slot = e;
+                    }
+                }
+            }
+            *cached = Some(TileEnergy { units: header.units, energy });
+        }
+        let mut total = vec![0.0; bins];
+        for t in tiles.iter().flatten() {
+            total.iter_mut().zip(&t.energy).for_each(|(a, b)| *a += b);
+        }
+        let brightest_bin = tiles
+            .iter()
+            .any(Option::is_some)
+            .then(|| total.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).map(|(i, _)| i as u32))
+            .flatten();
+        Ok(EnergyCurve { energy: total, brightest_bin })
+    }
+
+    /// The one exposure of every bin preview: the finalised movie's rule
+    /// (a high quantile of voxel luminance) applied to the brightest bin,
+    /// so the frames compare and the brightest is not blown out. Recomputed
+    /// when units have been merged since.
+    pub fn exposure(&self, store: &JobStore) -> Result<f64, FinalizeError> {
+        let units_done = store.progress().0;
+        if let Some(at) = *self.exposure.lock().expect("lock") {
+            if at.units_done == units_done {
+                return Ok(at.exposure);
+            }
+        }
+        let curve = self.energy(store)?;
+        let value = match curve.brightest_bin.map(|b| bin_plane(store, b)).transpose()?.flatten() {
+            Some(plane) => {
+                let mut hist = LuminanceHistogram::default();
+                for px in plane.chunks_exact(3) {
+                    hist.add(luminance([px[0] as f32, px[1] as f32, px[2] as f32]));
+                }
+                exposure(&hist)
+            }
+            None => 1.0,
+        };
+        *self.exposure.lock().expect("lock") = Some(ExposureAt { units_done, exposure: value });
+        Ok(value)
+    }
+
+    /// A PNG of bin `bin` over the whole frame, from what is merged so far,
+    /// at the job's one exposure, box-filtered down to at most `max_width`
+    /// pixels wide. `None` until a unit is merged. Reads one shard.
+    pub fn bin_png(&self, store: &JobStore, bin: u32, max_width: u32) -> Result<Option<Vec<u8>>, FinalizeError> {
+        let exposure = self.exposure(store)?;
+        let Some(plane) = bin_plane(store, bin)? else { return Ok(None) };
+        let (w, h) = (store.job.settings.width() as usize, store.job.settings.height() as usize);
+        let factor = w.div_ceil(max_width.max(1) as usize).max(1);
+        let (plane, w, h) = downscale(&plane, w, h, factor);
+        Ok(Some(encode_png(w, h, &plane, exposure).map_err(|e| output_error(store.dir(), e))?))
+    }
+}
+
+/// Bin `bin` over the whole frame (each tile divided by its samples), or
+/// `None` when no unit has reached its shard. The caller checks `bin`.
+fn bin_plane(store: &JobStore, bin: u32) -> Result<Option<Vec<f64>>, FinalizeError> {
+    let (w, h) = (store.job.settings.width() as usize, store.job.settings.height() as usize);
+    let shard = (bin / store.shard_bins().max(1)) as usize;
+    let mut plane = vec![0.0f64; w * h * 3];
+    let mut any = false;
+    for tile in 0..store.job.tile_count() as usize {
+        let Some(acc) = store.read_accumulator(shard, tile)? else { continue };
+        let samples = samples_in(store, &acc.header);
+        let k = acc.header.bin_count as usize;
+        let Some(b) = bin.checked_sub(acc.header.first_bin).map(|b| b as usize).filter(|&b| b < k) else {
+            continue;
+        };
+        if samples == 0 {
+            continue;
+        }
+        any = true;
+        let t = acc.header.tile;
+        for (i, px) in acc.sums.chunks_exact(k * 3).enumerate() {
+            let (x, y) = (t.x0 as usize + i % t.width as usize, t.y0 as usize + i / t.width as usize);
+            for c in 0..3 {
+                plane[(y * w + x) * 3 + c] = px[b * 3 + c] / samples as f64;
+            }
+        }
+    }
+    Ok(any.then_some(plane))
+}
+
+/// A plane box-filtered by `factor` in both directions (edge boxes are partial).
+fn downscale(plane: &[f64], w: usize, h: usize, factor: usize) -> (Vec<f64>, usize, usize) {
+    if factor <= 1 {
+        return (plane.to_vec(), w, h);
+    }
+    let (w2, h2) = (w.div_ceil(factor), h.div_ceil(factor));
+    let mut out = vec![0.0; w2 * h2 * 3];
+    let mut count = vec![0u32; w2 * h2];
+    for y in 0..h {
+        for x in 0..w {
+            let o = (y / factor) * w2 + x / factor;
+            count[o] += 1;
+            for c in 0..3 {
+                out[o * 3 + c] += plane[(y * w + x) * 3 + c];
+            }
+        }
+    }
+    for (px, n) in out.chunks_exact_mut(3).zip(&count) {
+        px.iter_mut().for_each(|v| *v /= (*n).max(1) as f64);
+    }
+    (out, w2, h2)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::downscale;
+
+    /// A 3 × 1 plane halved: the first box averages two pixels, the edge box holds one.
+    #[test]
+    fn downscale_averages_boxes() {
+        let plane = [1.0, 1.0, 1.0, 3.0, 3.0, 3.0, 8.0, 8.0, 8.0];
+        let (out, w, h) = downscale(&plane, 3, 1, 2);
+        assert_eq!((w, h), (2, 1));
+        assert_eq!(out, vec![2.0, 2.0, 2.0, 8.0, 8.0, 8.0]);
+    }
+}
