@@ -12,6 +12,8 @@ use lux_api::wire::ErrorBody;
 pub enum ApiError {
     BadRequest(String),
     Unauthorized,
+    /// 403: a cookie-authenticated request without its CSRF token, or from another origin.
+    Forbidden(String),
     NotFound(String),
     Conflict(String),
     Unprocessable(String),
@@ -26,6 +28,7 @@ impl IntoResponse for ApiError {
         let (status, message) = match self {
             ApiError::BadRequest(m) => (StatusCode::BAD_REQUEST, m),
             ApiError::Unauthorized => (StatusCode::UNAUTHORIZED, "missing or wrong bearer token".to_string()),
+            ApiError::Forbidden(m) => (StatusCode::FORBIDDEN, m),
             ApiError::NotFound(m) => (StatusCode::NOT_FOUND, m),
             ApiError::Conflict(m) => (StatusCode::CONFLICT, m),
             ApiError::Unprocessable(m) => (StatusCode::UNPROCESSABLE_ENTITY, m),

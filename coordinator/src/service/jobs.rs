@@ -1,4 +1,4 @@
-//! `/v1/jobs`: submit, list, status, spec, cancel, restart, priority, delete and the early preview.
+//! `/v1/jobs`: submit, list, status, spec, cancel, restart, priority, delete, the early preview (steady or one bin) and the live energy curve.
 
 use super::body::typed_body;
 use super::error::ApiError;
@@ -9,7 +9,7 @@ use axum::extract::rejection::JsonRejection;
 use axum::extract::{Path, Query, State};
 use axum::http::{StatusCode, header};
 use axum::response::{IntoResponse, Response};
-use lux_api::wire::{Deleted, JobStatus, PriorityRequest};
+use lux_api::wire::{Deleted, JobStatus, LiveEnergy, PriorityRequest};
 
 /// `POST /v1/jobs?priority=N`: the priority is not part of the spec, so it
 /// changes neither the job's id nor what a re-submission finds.
@@ -80,14 +80,37 @@ pub(super) async fn delete(State(state): State<AppState>, Path(id): Path<String>
     Ok(Json(blocking(move || Ok(coordinator.delete(&id)?)).await?))
 }
 
-pub(super) async fn preview(State(state): State<AppState>, Path(id): Path<String>) -> Result<Response, ApiError> {
+/// `GET /v1/jobs/{id}/preview.png?bin=N&max_width=W`: without `bin` the
+/// steady image, with it that time bin at the job's one exposure.
+#[derive(Debug, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct PreviewQuery {
+    bin: Option<u32>,
+    max_width: Option<u32>,
+}
+
+pub(super) async fn preview(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    query: Result<Query<PreviewQuery>, axum::extract::rejection::QueryRejection>,
+) -> Result<Response, ApiError> {
+    let Query(query) = query.map_err(|e| ApiError::BadRequest(e.body_text()))?;
     let coordinator = state.coordinator.clone();
     let png = {
         let id = id.clone();
-        blocking(move || Ok(coordinator.preview(&id)?)).await?
+        blocking(move || match query.bin {
+            Some(bin) => Ok(coordinator.bin_preview(&id, bin, query.max_width)?),
+            None => Ok(coordinator.preview(&id)?),
+        })
+        .await?
     };
     match png {
         Some(bytes) => Ok(([(header::CONTENT_TYPE, "image/png")], bytes).into_response()),
         None => Err(ApiError::Conflict(format!("job {id} has no merged unit yet; its preview does not exist"))),
     }
+}
+
+pub(super) async fn energy(State(state): State<AppState>, Path(id): Path<String>) -> Result<Json<LiveEnergy>, ApiError> {
+    let coordinator = state.coordinator.clone();
+    Ok(Json(blocking(move || Ok(coordinator.energy(&id)?)).await?))
 }

@@ -7,15 +7,18 @@
 
 mod assets;
 mod body;
+mod dashboard;
 pub mod error;
 mod jobs;
 mod leases;
 mod metrics;
 pub mod outputs;
 pub mod routes;
+pub mod session;
 mod uploads;
+mod workers;
 
-pub use routes::{OPENAPI, RouteInfo, WORKER_HEADER, route_table, router};
+pub use routes::{OPENAPI, PageAccess, PageInfo, RouteInfo, WORKER_HEADER, page_table, route_table, router};
 
 use crate::finalize::ExrPrecision;
 use crate::state::{Coordinator, CoordinatorConfig, JobEntry, Registry};
@@ -85,6 +88,7 @@ impl ServerConfig {
 pub struct AppState {
     coordinator: Arc<Coordinator>,
     token: Option<Arc<str>>,
+    sessions: Arc<session::Sessions>,
 }
 
 impl AppState {
@@ -92,6 +96,7 @@ impl AppState {
         AppState {
             coordinator: Arc::new(Coordinator::new(registry, config.coordinator())),
             token: config.token.as_deref().map(Arc::from),
+            sessions: Arc::default(),
         }
     }
 }
