@@ -2,6 +2,7 @@
 
 mod assets;
 mod cluster;
+mod dashboard;
 mod deploy;
 mod faults;
 mod feedback;

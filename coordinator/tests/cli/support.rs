@@ -233,3 +233,18 @@ pub fn temp_files(dir: &Path) -> Vec<PathBuf> {
     }
     out
 }
+
+/// Waits for job `job` to be done, through `client`; panics if it fails, is cancelled or takes longer than `timeout`.
+pub fn wait_http_done(client: &Client, job: &str, timeout: Duration) {
+    let started = Instant::now();
+    loop {
+        let s = client.job(job).expect("status");
+        match s.phase {
+            lux_api::wire::Phase::Done => return,
+            lux_api::wire::Phase::Failed | lux_api::wire::Phase::Cancelled => panic!("job {job}: {s:?}"),
+            _ => {}
+        }
+        assert!(started.elapsed() < timeout, "job {job} not done in {timeout:?}: {s:?}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
