@@ -14,6 +14,9 @@ use std::sync::Mutex;
 /// scrubber position, so a 1920-wide job is halved.
 pub const MAX_PREVIEW_WIDTH: u32 = 1024;
 
+/// The exposure is recomputed once the merged units are this many times those it was computed from.
+pub const EXPOSURE_REFRESH_GROWTH: f64 = 1.25;
+
 /// One tile's contribution to the energy curve, and the units it was computed from.
 #[derive(Debug)]
 struct TileEnergy {
@@ -111,12 +114,16 @@ impl LiveView {
 
     /// The one exposure of every bin preview: the finalised movie's rule
     /// (a high quantile of voxel luminance) applied to the brightest bin,
-    /// so the frames compare and the brightest is not blown out. Recomputed
-    /// when units have been merged since.
+    /// so the frames compare and the brightest is not blown out. Kept until
+    /// the merged units grow by [`EXPOSURE_REFRESH_GROWTH`] or the job is
+    /// complete: scrubbing sees one exposure, and a preview costs one shard read, not three.
     pub fn exposure(&self, store: &JobStore) -> Result<f64, FinalizeError> {
-        let units_done = store.progress().0;
+        let (units_done, units_total) = store.progress();
         if let Some(at) = *self.exposure.lock().expect("lock") {
-            if at.units_done == units_done {
+            let stale = at.units_done == 0
+                || (units_done == units_total && at.units_done != units_done)
+                || units_done as f64 >= at.units_done as f64 * EXPOSURE_REFRESH_GROWTH;
+            if !stale {
                 return Ok(at.exposure);
             }
         }

@@ -81,9 +81,9 @@ pub(super) async fn delete(State(state): State<AppState>, Path(id): Path<String>
 }
 
 /// `GET /v1/jobs/{id}/preview.png?bin=N&max_width=W`: without `bin` the
-/// steady image, with it that time bin at the job's one exposure.
+/// steady image, with it that time bin at the job's one exposure. Other
+/// parameters are ignored (the dashboard adds one to defeat caching as units merge).
 #[derive(Debug, serde::Deserialize)]
-#[serde(deny_unknown_fields)]
 pub(super) struct PreviewQuery {
     bin: Option<u32>,
     max_width: Option<u32>,

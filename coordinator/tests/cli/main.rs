@@ -1,6 +1,7 @@
 //! End-to-end tests of the `lux` binary: real processes, real files, real signals.
 
 mod assets;
+mod browser;
 mod cluster;
 mod dashboard;
 mod deploy;

@@ -8,6 +8,7 @@ const POLL_MS = 1000;
 // A steady preview reads every accumulator of the job; above this many
 // voxels it is refreshed only on request.
 const STEADY_AUTO_VOXELS = 64e6;
+const BIN_REFRESH_MS = 3000;
 const $ = (id) => document.getElementById(id);
 
 async function api(path, method = "GET") {
@@ -84,7 +85,7 @@ async function refreshIndex() {
       const link = el("a", { href: "/jobs/" + encodeURIComponent(j.id) }, el("code", { text: j.id.slice(0, 12) }));
       const progress = el("td", {}, bar(j.progress), el("span", { class: "muted", text: " " + (100 * j.progress).toFixed(1) + "% · " + j.units_done + "/" + j.units_total + " units" }));
       const eta = j.phase === "rendering" ? duration(j.eta_seconds) : "—";
-      const row = el("tr", { "data-job": j.id },
+      const row = el("tr", { "data-job": j.id, "data-units": String(j.units_done) },
         el("td", {}, link), el("td", { class: "phase-cell" }, phaseBadge(j.phase)), progress,
         el("td", { class: "spp", text: j.spp_done + " / " + j.spp_total + " spp" }), el("td", { text: eta }),
         el("td", { text: String(onJob[j.id] || 0) + (j.blocked_workers.length ? " (" + j.blocked_workers.length + " blocked)" : "") }),
@@ -109,7 +110,7 @@ async function refreshIndex() {
 // ---- one job's page ----
 
 const job = { id: document.body.dataset.job, status: null, bins: 0, dtPs: 0, t0Ps: 0, energy: [], bin: null, chosen: false,
-  version: -1, loading: false, pending: false, playing: null, voxels: 0, steadyVersion: -1, outputsShown: false };
+  version: -1, lastBinLoad: 0, loading: false, pending: false, playing: null, voxels: 0, steadyVersion: -1, outputsShown: false };
 
 function binUrl(bin) {
   return "/v1/jobs/" + encodeURIComponent(job.id) + "/preview.png?bin=" + bin + "&v=" + job.version;
@@ -120,12 +121,17 @@ function loadBin() {
   if (job.bin == null || job.version <= 0) return;
   if (job.loading) { job.pending = true; return; }
   job.loading = true;
+  job.lastBinLoad = Date.now();
+  const bin = job.bin;
   const img = new Image();
-  const want = binUrl(job.bin);
-  img.onload = () => { $("bin-image").src = want; $("bin-image").dataset.bin = String(job.bin); $("bin-empty").hidden = true; done(); };
-  img.onerror = () => done();
   const done = () => { job.loading = false; if (job.pending) { job.pending = false; loadBin(); } };
-  img.src = want;
+  // The loaded image takes the shown one's place, so nothing is fetched twice.
+  img.onload = () => {
+    img.id = "bin-image"; img.alt = "time bin " + bin; img.dataset.bin = String(bin);
+    $("bin-image").replaceWith(img); $("bin-empty").hidden = true; done();
+  };
+  img.onerror = () => done();
+  img.src = binUrl(bin);
 }
 
 function setBin(bin, user) {
@@ -156,7 +162,8 @@ async function refreshEnergy() {
   job.energy = e.energy; job.bins = e.energy.length; job.dtPs = e.dt_ps; job.t0Ps = e.t0_ps;
   $("scrubber").max = String(Math.max(0, job.bins - 1));
   if (!job.chosen && e.brightest_bin != null) setBin(e.brightest_bin, false);
-  else if (job.bin != null) { drawEnergy(); loadBin(); }
+  // A new merge refreshes the shown bin at most every few seconds (each is a shard read).
+  else if (job.bin != null) { drawEnergy(); if (Date.now() - job.lastBinLoad > BIN_REFRESH_MS) loadBin(); }
   else drawEnergy();
 }
 
