@@ -1,8 +1,9 @@
 //! Live views of a job's partial volume for the dashboard: the energy curve, one exposure for every bin, and one bin's preview.
 //!
 //! None of them loads the volume: the energy curve is kept per tile and a
-//! tile is re-read only when a unit lands in it; a bin's preview and the
-//! exposure read the one time-bin shard that holds their bin.
+//! tile is re-read only when a unit lands in it; a bin's preview reads the
+//! one time-bin shard that holds its bin, and the exposure (rarely
+//! recomputed) the shard of the brightest bin.
 
 use super::png::encode_png;
 use super::tonemap::{LuminanceHistogram, exposure, luminance};
@@ -113,7 +114,8 @@ impl LiveView {
     }
 
     /// The one exposure of every bin preview: the finalised movie's rule
-    /// (a high quantile of voxel luminance) applied to the brightest bin,
+    /// (a high quantile of voxel luminance) applied to the time-bin shard
+    /// holding the brightest bin (the whole volume when it has one shard),
     /// so the frames compare and the brightest is not blown out. Kept until
     /// the merged units grow by [`EXPOSURE_REFRESH_GROWTH`] or the job is
     /// complete: scrubbing sees one exposure, and a preview costs one shard read, not three.
@@ -128,14 +130,8 @@ impl LiveView {
             }
         }
         let curve = self.energy(store)?;
-        let value = match curve.brightest_bin.map(|b| bin_plane(store, b)).transpose()?.flatten() {
-            Some(plane) => {
-                let mut hist = LuminanceHistogram::default();
-                for px in plane.chunks_exact(3) {
-                    hist.add(luminance([px[0] as f32, px[1] as f32, px[2] as f32]));
-                }
-                exposure(&hist)
-            }
+        let value = match curve.brightest_bin {
+            Some(bin) => exposure(&shard_histogram(store, (bin / store.shard_bins().max(1)) as usize)?),
             None => 1.0,
         };
         *self.exposure.lock().expect("lock") = Some(ExposureAt { units_done, exposure: value });
@@ -182,6 +178,23 @@ fn bin_plane(store: &JobStore, bin: u32) -> Result<Option<Vec<f64>>, FinalizeErr
         }
     }
     Ok(any.then_some(plane))
+}
+
+/// The luminance histogram of every voxel of one shard (each tile divided by its samples).
+fn shard_histogram(store: &JobStore, shard: usize) -> Result<LuminanceHistogram, FinalizeError> {
+    let mut hist = LuminanceHistogram::default();
+    for tile in 0..store.job.tile_count() as usize {
+        let Some(acc) = store.read_accumulator(shard, tile)? else { continue };
+        let samples = samples_in(store, &acc.header);
+        if samples == 0 {
+            continue;
+        }
+        for c in acc.sums.chunks_exact(3) {
+            let n = samples as f64;
+            hist.add(luminance([(c[0] / n) as f32, (c[1] / n) as f32, (c[2] / n) as f32]));
+        }
+    }
+    Ok(hist)
 }
 
 /// A plane box-filtered by `factor` in both directions (edge boxes are partial).

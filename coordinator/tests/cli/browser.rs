@@ -233,8 +233,15 @@ fn dashboard_in_a_real_browser_during_a_render() {
     assert!(lit_pixels.as_u64().unwrap_or(0) > 0, "the lit bin {lit}'s image is black: {lit_pixels}");
 
     if let Ok(path) = std::env::var("LUX_DASHBOARD_SCREENSHOT") {
+        // Every tile has a batch (48 tiles), and the wavefront is a few bins past the direct light.
+        let units = client.job(&job).expect("status").units_total / 64;
+        browser.wait_for("every tile merged", &format!("return document.getElementById('progress-text').textContent.includes('units') && job.version >= {units} + 12"));
+        let later = (lit + 2).min(energy.energy.len() as u32 - 1);
+        browser.js(&format!(
+            "const s = document.getElementById('scrubber'); s.value = '{later}'; s.dispatchEvent(new Event('input')); return 0;"
+        ));
         browser.wait_for("the steady preview", "return document.getElementById('steady').complete && document.getElementById('steady').naturalWidth > 0");
-        std::thread::sleep(Duration::from_millis(1500));
+        std::thread::sleep(Duration::from_millis(3500));
         std::fs::write(&path, browser.screenshot_png()).expect("write the screenshot");
         eprintln!("screenshot of the job page in {path}");
     }
