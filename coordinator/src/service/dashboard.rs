@@ -39,7 +39,9 @@ fn html(status: StatusCode, body: String) -> Response {
 }
 
 fn fill(template: &str, session: &PageSession) -> String {
-    template.replace("{{csrf}}", &escape(&session.csrf)).replace("{{login}}", if session.id.is_some() { "1" } else { "" })
+    template
+        .replace("{{csrf}}", &escape(&session.csrf))
+        .replace("{{login}}", if session.id.is_some() { "1" } else { "" })
 }
 
 pub(super) async fn index(Extension(session): Extension<PageSession>) -> Response {
@@ -71,7 +73,11 @@ pub(super) struct LoginForm {
 
 /// Checks the token and sets the session cookie; a wrong one gets the
 /// form again with the reason and no cookie.
-pub(super) async fn login(State(state): State<AppState>, headers: HeaderMap, form: Result<Form<LoginForm>, axum::extract::rejection::FormRejection>) -> Response {
+pub(super) async fn login(
+    State(state): State<AppState>,
+    headers: HeaderMap,
+    form: Result<Form<LoginForm>, axum::extract::rejection::FormRejection>,
+) -> Response {
     let Some(token) = &state.token else { return Redirect::to("/").into_response() };
     if cross_origin(&headers) {
         return login_page(StatusCode::FORBIDDEN, "log in from this service's own page");
@@ -84,8 +90,10 @@ pub(super) async fn login(State(state): State<AppState>, headers: HeaderMap, for
         return login_page(StatusCode::UNAUTHORIZED, "wrong token");
     }
     match state.sessions.create(std::time::Instant::now()) {
-        Ok(session) => (StatusCode::SEE_OTHER, [(header::SET_COOKIE, set_cookie(&session.id)), (header::LOCATION, "/".into())])
-            .into_response(),
+        Ok(session) => {
+            (StatusCode::SEE_OTHER, [(header::SET_COOKIE, set_cookie(&session.id)), (header::LOCATION, "/".into())])
+                .into_response()
+        }
         Err(e) => {
             tracing::error!(error = %e, "no random bytes for a session id");
             login_page(StatusCode::INTERNAL_SERVER_ERROR, "internal error; the coordinator's log has the details")

@@ -110,7 +110,10 @@ pub(super) async fn preview(
     }
 }
 
-pub(super) async fn energy(State(state): State<AppState>, Path(id): Path<String>) -> Result<Json<LiveEnergy>, ApiError> {
+pub(super) async fn energy(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<LiveEnergy>, ApiError> {
     let coordinator = state.coordinator.clone();
     Ok(Json(blocking(move || Ok(coordinator.energy(&id)?)).await?))
 }

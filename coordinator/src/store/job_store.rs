@@ -306,11 +306,7 @@ impl JobStore {
     }
 
     /// The header of the accumulator of (shard, tile), if any unit has reached it (its data is not read).
-    pub fn read_accumulator_header(
-        &self,
-        shard: usize,
-        tile: usize,
-    ) -> Result<Option<AccumulatorHeader>, StoreError> {
+    pub fn read_accumulator_header(&self, shard: usize, tile: usize) -> Result<Option<AccumulatorHeader>, StoreError> {
         let path = self.accumulator_path(shard, tile);
         match fs::File::open(&path) {
             Ok(file) => Accumulator::read_header(std::io::BufReader::new(file))

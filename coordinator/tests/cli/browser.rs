@@ -39,8 +39,11 @@ const ELEMENT: &str = "element-6066-11e4-a52e-4f735466cecf";
 impl Browser {
     fn start() -> Option<Browser> {
         let port = free_port();
-        let driver =
-            Command::new("chromedriver").arg(format!("--port={port}")).stdout(Stdio::null()).stderr(Stdio::null()).spawn();
+        let driver = Command::new("chromedriver")
+            .arg(format!("--port={port}"))
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn();
         let driver = match driver {
             Ok(child) => Proc(child),
             Err(e) => {
@@ -205,7 +208,8 @@ fn dashboard_in_a_real_browser_during_a_render() {
     browser.wait_for("the job list", "return location.pathname === '/' && !!document.querySelector('#jobs tbody')");
 
     let units = format!("(r => r && +r.dataset.units)(document.querySelector('#jobs tr[data-job=\"{job}\"]'))");
-    let first = browser.wait_for("the job listed with a merged unit", &format!("return {units}")).as_u64().expect("units");
+    let first =
+        browser.wait_for("the job listed with a merged unit", &format!("return {units}")).as_u64().expect("units");
     browser.wait_for("the progress advancing", &format!("return {units} > {first}"));
 
     browser.goto(&format!("{site}/jobs/{job}"));
@@ -224,12 +228,11 @@ fn dashboard_in_a_real_browser_during_a_render() {
         "the lit bin's image",
         &format!("const i = document.getElementById('bin-image'); return i.dataset.bin === '{lit}' && i.complete && i.naturalWidth > 0"),
     );
-    let lit_pixels = browser.js(
-        "const i = document.getElementById('bin-image'); const c = document.createElement('canvas');
+    let lit_pixels =
+        browser.js("const i = document.getElementById('bin-image'); const c = document.createElement('canvas');
          c.width = i.naturalWidth; c.height = i.naturalHeight; const g = c.getContext('2d'); g.drawImage(i, 0, 0);
          const d = g.getImageData(0, 0, c.width, c.height).data; let n = 0;
-         for (let k = 0; k < d.length; k += 4) if (d[k] + d[k + 1] + d[k + 2] > 0) n++; return n;",
-    );
+         for (let k = 0; k < d.length; k += 4) if (d[k] + d[k + 1] + d[k + 2] > 0) n++; return n;");
     assert!(lit_pixels.as_u64().unwrap_or(0) > 0, "the lit bin {lit}'s image is black: {lit_pixels}");
 
     if let Ok(path) = std::env::var("LUX_DASHBOARD_SCREENSHOT") {
@@ -240,7 +243,10 @@ fn dashboard_in_a_real_browser_during_a_render() {
         browser.js(&format!(
             "const s = document.getElementById('scrubber'); s.value = '{later}'; s.dispatchEvent(new Event('input')); return 0;"
         ));
-        browser.wait_for("the steady preview", "return document.getElementById('steady').complete && document.getElementById('steady').naturalWidth > 0");
+        browser.wait_for(
+            "the steady preview",
+            "return document.getElementById('steady').complete && document.getElementById('steady').naturalWidth > 0",
+        );
         std::thread::sleep(Duration::from_millis(3500));
         std::fs::write(&path, browser.screenshot_png()).expect("write the screenshot");
         eprintln!("screenshot of the job page in {path}");
