@@ -28,6 +28,15 @@ struct TileEnergy {
     energy: Vec<f64>,
 }
 
+/// Every tile's energy, and the curve they summed to at a merged-unit count.
+#[derive(Debug, Default)]
+struct TileCache {
+    tiles: Vec<Option<TileEnergy>>,
+    /// The curve when `units_done` units were merged: polling a job that
+    /// merged nothing since opens no file.
+    last: Option<(usize, EnergyCurve)>,
+}
+
 /// The job's exposure for bin previews, and what it was computed from.
 #[derive(Debug, Clone, Copy)]
 struct ExposureAt {
@@ -45,7 +54,7 @@ pub struct EnergyCurve {
 /// Caches of one job's live views (kept with the job, rebuilt on demand).
 #[derive(Debug, Default)]
 pub struct LiveView {
-    tiles: Mutex<Vec<Option<TileEnergy>>>,
+    tiles: Mutex<TileCache>,
     exposure: Mutex<Option<ExposureAt>>,
 }
 
@@ -77,9 +86,23 @@ impl LiveView {
     /// tile, and every shard of the tiles that changed since the last call.
     pub fn energy(&self, store: &JobStore) -> Result<EnergyCurve, FinalizeError> {
         let bins = store.job.settings.bins().count() as usize;
+        let units_done = store.progress().0;
+        let mut cache = self.tiles.lock().expect("lock");
+        if let Some((at, curve)) = &cache.last {
+            if *at == units_done {
+                return Ok(curve.clone());
+            }
+        }
+        if units_done == 0 {
+            // Nothing merged (or a restart that kept nothing): no file to read.
+            cache.tiles.clear();
+            let curve = EnergyCurve { energy: vec![0.0; bins], brightest_bin: None };
+            cache.last = Some((0, curve.clone()));
+            return Ok(curve);
+        }
         let tile_count = store.job.tile_count() as usize;
         let last_shard = store.shard_count() - 1;
-        let mut tiles = self.tiles.lock().expect("lock");
+        let tiles = &mut cache.tiles;
         tiles.resize_with(tile_count, || None);
         for (tile, cached) in tiles.iter_mut().enumerate() {
             let Some(header) = store.read_accumulator_header(last_shard, tile)? else {
@@ -110,7 +133,9 @@ impl LiveView {
             .any(Option::is_some)
             .then(|| total.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).map(|(i, _)| i as u32))
             .flatten();
-        Ok(EnergyCurve { energy: total, brightest_bin })
+        let curve = EnergyCurve { energy: total, brightest_bin };
+        cache.last = Some((units_done, curve.clone()));
+        Ok(curve)
     }
 
     /// The one exposure of every bin preview: the finalised movie's rule
