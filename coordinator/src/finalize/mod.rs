@@ -9,6 +9,7 @@
 mod exr_bins;
 mod frames;
 mod h264;
+pub mod live;
 mod png;
 mod preview;
 mod record;
