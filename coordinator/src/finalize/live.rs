@@ -6,10 +6,11 @@
 //! recomputed) the shard of the brightest bin.
 
 use super::png::encode_png;
-use super::tonemap::{LuminanceHistogram, exposure, luminance};
+use super::tonemap::{LuminanceHistogram, luminance, movie_exposure};
 use super::{FinalizeError, output_error};
 use crate::store::{Accumulator, AccumulatorHeader, JobStore};
-use std::sync::Mutex;
+use lux_common::emitter_mask::{EmitterMask, emitter_mask};
+use std::sync::{Mutex, OnceLock};
 
 /// Widest bin preview served, pixels: the browser loads one such image per
 /// scrubber position, so a 1920-wide job is halved.
@@ -56,6 +57,8 @@ pub struct EnergyCurve {
 pub struct LiveView {
     tiles: Mutex<TileCache>,
     exposure: Mutex<Option<ExposureAt>>,
+    /// The pixels that see an emitter, left out of the exposure as in the movie.
+    mask: OnceLock<EmitterMask>,
 }
 
 /// Samples per pixel in an accumulator: those of the units it holds.
@@ -139,7 +142,8 @@ impl LiveView {
     }
 
     /// The one exposure of every bin preview: the finalised movie's rule
-    /// (a high quantile of voxel luminance) applied to the time-bin shard
+    /// (a high quantile of the luminance of the pixels that see no emitter,
+    /// shifted by the job's exposure stops) applied to the time-bin shard
     /// holding the brightest bin (the whole volume when it has one shard),
     /// so the frames compare and the brightest is not blown out. Kept until
     /// the merged units grow by [`EXPOSURE_REFRESH_GROWTH`] or the job is
@@ -156,7 +160,14 @@ impl LiveView {
         }
         let curve = self.energy(store)?;
         let value = match curve.brightest_bin {
-            Some(bin) => exposure(&shard_histogram(store, (bin / store.shard_bins().max(1)) as usize)?),
+            Some(bin) => {
+                let mask = self.mask.get_or_init(|| {
+                    let settings = &store.job.settings;
+                    emitter_mask(&store.job.scene, settings.width(), settings.height())
+                });
+                let (unmasked, all) = shard_histograms(store, (bin / store.shard_bins().max(1)) as usize, mask)?;
+                movie_exposure(&unmasked, &all, store.job.settings.spec().exposure_stops).exposure
+            }
             None => 1.0,
         };
         *self.exposure.lock().expect("lock") = Some(ExposureAt { units_done, exposure: value });
@@ -205,21 +216,36 @@ fn bin_plane(store: &JobStore, bin: u32) -> Result<Option<Vec<f64>>, FinalizeErr
     Ok(any.then_some(plane))
 }
 
-/// The luminance histogram of every voxel of one shard (each tile divided by its samples).
-fn shard_histogram(store: &JobStore, shard: usize) -> Result<LuminanceHistogram, FinalizeError> {
-    let mut hist = LuminanceHistogram::default();
+/// The luminance histograms of one shard (each tile divided by its
+/// samples): of the pixels that see no emitter, and of every pixel, as the
+/// finalised movie's exposure rule takes them.
+fn shard_histograms(
+    store: &JobStore,
+    shard: usize,
+    mask: &EmitterMask,
+) -> Result<(LuminanceHistogram, LuminanceHistogram), FinalizeError> {
+    let (mut unmasked, mut all) = (LuminanceHistogram::default(), LuminanceHistogram::default());
     for tile in 0..store.job.tile_count() as usize {
         let Some(acc) = store.read_accumulator(shard, tile)? else { continue };
         let samples = samples_in(store, &acc.header);
-        if samples == 0 {
+        let k = acc.header.bin_count as usize;
+        if samples == 0 || k == 0 {
             continue;
         }
-        for c in acc.sums.chunks_exact(3) {
-            let n = samples as f64;
-            hist.add(luminance([(c[0] / n) as f32, (c[1] / n) as f32, (c[2] / n) as f32]));
+        let t = acc.header.tile;
+        let n = samples as f64;
+        for (i, px) in acc.sums.chunks_exact(k * 3).enumerate() {
+            let masked = mask.is_masked(t.x0 + i as u32 % t.width, t.y0 + i as u32 / t.width);
+            for c in px.chunks_exact(3) {
+                let y = luminance([(c[0] / n) as f32, (c[1] / n) as f32, (c[2] / n) as f32]);
+                all.add(y);
+                if !masked {
+                    unmasked.add(y);
+                }
+            }
         }
     }
-    Ok(hist)
+    Ok((unmasked, all))
 }
 
 /// A plane box-filtered by `factor` in both directions (edge boxes are partial).
