@@ -252,6 +252,16 @@ fn dashboard_in_a_real_browser_during_a_render() {
         eprintln!("screenshot of the job page in {path}");
     }
 
+    // The priority, changed from the page, reaches the coordinator.
+    browser.js("const p = document.getElementById('priority'); p.focus(); p.value = '7'; return 0;");
+    browser.click("#set-priority");
+    let started = Instant::now();
+    while client.job(&job).expect("status").priority != 7 {
+        assert!(started.elapsed() < Duration::from_secs(30), "the page's priority never reached the coordinator");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    browser.wait_for("the page showing the new priority", "return document.getElementById('priority').value === '7'");
+
     browser.wait_for("the cancel button", "return !document.getElementById('cancel').hidden");
     browser.click("#cancel");
     browser.wait_for("the phase cancelled", "return document.getElementById('phase').textContent === 'cancelled'");

@@ -11,10 +11,11 @@ const STEADY_AUTO_VOXELS = 64e6;
 const BIN_REFRESH_MS = 3000;
 const $ = (id) => document.getElementById(id);
 
-async function api(path, method = "GET") {
+async function api(path, method = "GET", body = undefined) {
   const headers = {};
   if (method !== "GET") headers["X-CSRF-Token"] = CSRF;
-  const r = await fetch(path, { method, headers, credentials: "same-origin" });
+  if (body !== undefined) headers["Content-Type"] = "application/json";
+  const r = await fetch(path, { method, headers, credentials: "same-origin", body: body === undefined ? undefined : JSON.stringify(body) });
   if (r.status === 401) { location.href = "/login"; throw new Error("not logged in"); }
   if (!r.ok) {
     let msg = r.status + " " + r.statusText;
@@ -217,6 +218,8 @@ async function refreshJob() {
     const err = s.error || s.paused_reason;
     $("job-error").hidden = !err; $("job-error").textContent = err || "";
     updateButtons(s);
+    // Not while someone is typing a new one.
+    if (document.activeElement !== $("priority")) $("priority").value = String(s.priority);
     const mine = [];
     for (const w of workers) for (const l of w.leases) if (l.job === job.id) mine.push(w.worker + " · unit " + l.unit + " · heartbeat " + l.heartbeat_age_s.toFixed(1) + " s ago");
     for (const b of s.blocked_workers) mine.push(b.worker + " — blocked: " + b.reason);
@@ -232,10 +235,10 @@ async function refreshJob() {
   } catch (e) { showError(e); }
 }
 
-async function action(kind, method, path) {
+async function action(kind, method, path, body = undefined) {
   if (kind === "delete" && !confirm("Delete this job and free its store?")) return;
   try {
-    await api("/v1/jobs/" + encodeURIComponent(job.id) + path, method);
+    await api("/v1/jobs/" + encodeURIComponent(job.id) + path, method, body);
     if (kind === "delete") { location.href = "/"; return; }
     job.outputsShown = false;
     await refreshJob();
@@ -251,6 +254,12 @@ function setupJob() {
   $("cancel").onclick = () => action("cancel", "POST", "/cancel");
   $("restart").onclick = () => action("restart", "POST", "/restart");
   $("delete").onclick = () => action("delete", "DELETE", "");
+  $("set-priority").onclick = () => {
+    const priority = Number($("priority").value);
+    if (!Number.isInteger(priority)) { showError(new Error("priority must be a whole number")); return; }
+    $("priority").blur();
+    action("priority", "POST", "/priority", { priority });
+  };
   $("steady-refresh").onclick = () => refreshSteady(true);
   $("play").onclick = () => {
     if (job.playing) { clearInterval(job.playing); job.playing = null; $("play").textContent = "▶"; return; }
