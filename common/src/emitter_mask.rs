@@ -75,7 +75,8 @@ fn sees_emitter(scene: &Scene, mut ray: Ray) -> bool {
     for _ in 0..=MASK_MIRROR_BOUNCES {
         let Some(hit) = scene.intersect(&ray, f64::INFINITY) else { return false };
         match scene.objects()[hit.object as usize].material {
-            Material::Emitter { .. } => return true,
+            // Emitters emit from their front only (as the integrator counts them).
+            Material::Emitter { .. } => return hit.hit.normal.dot(ray.dir) < 0.0,
             Material::Metal { fuzz: 0.0, sides, .. } => {
                 let n = hit.hit.normal;
                 if sides == Sides::Front && ray.dir.dot(hit.hit.shading_normal) > 0.0 {

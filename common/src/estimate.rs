@@ -174,7 +174,7 @@ mod tests {
         assert!(units.iter().all(|u| u.samples == SampleRange { start: 0, count: 2 }));
         let j = job(4, 3, 2);
         let e = estimate_trace(&j, 24).expect("pilot");
-        assert!(e.pilot_paths >= 24, "stops once it traced as many paths as the job: {e:?}");
+        assert_eq!(e.pilot_paths, 24, "stops once it traced as many paths as the job: {e:?}");
     }
 
     #[test]

@@ -2,6 +2,7 @@
 
 use super::h264::{H264Movie, MOVIE_FPS, MovieError};
 use super::{FinalReport, FinalizeError, Frame, OutputWriter, output_error};
+use crate::store::StoreError;
 use std::path::{Path, PathBuf};
 
 /// Who encodes `video.mp4`.
@@ -61,10 +62,11 @@ enum Skipped {
 fn encode_h264(frame: &Frame) -> Result<PathBuf, Skipped> {
     let target = frame.out.join(VIDEO_FILE);
     let partial = frame.out.join(format!(".{VIDEO_FILE}.partial"));
-    let out_err = |e: &dyn std::fmt::Display| Skipped::Output(output_error(&target, e));
+    // I/O errors stay I/O errors (a full disk pauses the job, as for the other outputs).
+    let out_err = |e: std::io::Error| Skipped::Output(StoreError::Io { path: target.clone(), source: e }.into());
     let started = std::time::Instant::now();
     let result = (|| {
-        let file = std::fs::File::create(&partial).map_err(|e| out_err(&e))?;
+        let file = std::fs::File::create(&partial).map_err(out_err)?;
         let mut movie =
             H264Movie::new(std::io::BufWriter::new(file), frame.width, frame.height).map_err(Skipped::Encoder)?;
         for bin in 0..frame.bins {
@@ -73,9 +75,9 @@ fn encode_h264(frame: &Frame) -> Result<PathBuf, Skipped> {
             movie.push(rgb.as_raw()).map_err(|e| classify(e, &target))?;
         }
         let file =
-            movie.finish().map_err(|e| classify(e, &target))?.into_inner().map_err(|e| out_err(&e.into_error()))?;
-        file.sync_all().map_err(|e| out_err(&e))?;
-        std::fs::rename(&partial, &target).map_err(|e| out_err(&e))
+            movie.finish().map_err(|e| classify(e, &target))?.into_inner().map_err(|e| out_err(e.into_error()))?;
+        file.sync_all().map_err(out_err)?;
+        std::fs::rename(&partial, &target).map_err(out_err)
     })();
     if result.is_err() {
         let _ = std::fs::remove_file(&partial);
@@ -88,7 +90,9 @@ fn encode_h264(frame: &Frame) -> Result<PathBuf, Skipped> {
 /// A write that failed is the output's error (a full disk); the rest is the encoder's.
 fn classify(e: MovieError, target: &Path) -> Skipped {
     match e {
-        MovieError::Mux(mp4::Error::IoError(io)) => Skipped::Output(output_error(target, io)),
+        MovieError::Mux(mp4::Error::IoError(source)) => {
+            Skipped::Output(StoreError::Io { path: target.to_path_buf(), source }.into())
+        }
         other => Skipped::Encoder(other),
     }
 }

@@ -1,6 +1,6 @@
 //! The route tables (auth by construction: every API route but `/healthz` sits behind the token, every dashboard page but the login and its assets behind a session), body limits and the OpenAPI document.
 
-use super::session::{CSRF_HEADER, cross_origin, is_unsafe, secret_matches, session_cookie};
+use super::session::{CSRF_HEADER, cross_origin, is_unsafe, session_cookie};
 use super::{AppState, ServerConfig, assets, dashboard, jobs, leases, metrics, outputs, uploads, workers};
 use crate::service::error::ApiError;
 use axum::Router;
@@ -207,7 +207,7 @@ async fn require_token(State(state): State<AppState>, request: Request, next: Ne
 }
 
 fn csrf_presented(headers: &axum::http::HeaderMap, csrf: &str) -> bool {
-    headers.get(CSRF_HEADER).and_then(|v| v.to_str().ok()).is_some_and(|v| secret_matches(v, csrf))
+    headers.get(CSRF_HEADER).and_then(|v| v.to_str().ok()).is_some_and(|v| token_matches(v.as_bytes(), csrf.as_bytes()))
 }
 
 /// The session of a dashboard page, for its CSRF `<meta>` tag (empty when the service has no token).

@@ -118,12 +118,6 @@ pub fn cross_origin(headers: &HeaderMap) -> bool {
     origin == "null" || !origin_host.eq_ignore_ascii_case(host)
 }
 
-/// Equal strings in time independent of where they differ (hashed first).
-pub fn secret_matches(presented: &str, expected: &str) -> bool {
-    let (a, b) = (hash(presented), hash(expected));
-    a.iter().zip(&b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -387,10 +387,16 @@ impl Coordinator {
                 (&e, worker.filter(|w| !w.is_empty() && w.chars().count() <= MAX_WORKER_NAME_CHARS))
             {
                 let mut leases = self.leases.lock().expect("lock");
+                // Saved while the count still decides something: a worker
+                // already blocked can go on sending garbage, and each save
+                // fsyncs under the lease lock.
+                let was_blocked = leases.is_blocked(id, worker);
                 if leases.record_failure(id, unit, worker, &e.to_string()) {
                     tracing::warn!(job = %id, worker = %worker, "worker blocked for this job after repeated rejected uploads");
                 }
-                self.save_blocked(&leases);
+                if !was_blocked {
+                    self.save_blocked(&leases);
+                }
             }
             OpError::Store(e)
         } else if e.is_disk_full() {
@@ -464,7 +470,8 @@ impl Coordinator {
         let table = self.leases.lock().expect("lock");
         let ttl = table.ttl();
         let mut by_name: std::collections::BTreeMap<String, WorkerView> = Default::default();
-        for lease in table.leases() {
+        // Expired leases stay in the table until the next lease request purges them.
+        for lease in table.leases().filter(|l| l.expires > now) {
             let left = lease.expires.saturating_duration_since(now);
             let w = by_name.entry(lease.worker.clone()).or_insert_with(|| WorkerView {
                 worker: lease.worker.clone(),

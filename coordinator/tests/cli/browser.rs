@@ -260,7 +260,10 @@ fn dashboard_in_a_real_browser_during_a_render() {
         assert!(started.elapsed() < Duration::from_secs(30), "the page's priority never reached the coordinator");
         std::thread::sleep(Duration::from_millis(100));
     }
-    browser.wait_for("the page showing the new priority", "return document.getElementById('priority').value === '7'");
+    // A fresh page shows the priority the coordinator now holds (the test typed it into the old one).
+    browser.goto(&format!("{site}/jobs/{job}"));
+    browser
+        .wait_for("the reloaded page showing priority 7", "return document.getElementById('priority').value === '7'");
 
     browser.wait_for("the cancel button", "return !document.getElementById('cancel').hidden");
     browser.click("#cancel");

@@ -207,6 +207,9 @@ function updateButtons(s) {
 }
 
 async function refreshJob() {
+  // A slow poll (a large job's energy) is not overtaken by the next one.
+  if (job.refreshing) return;
+  job.refreshing = true;
   try {
     const [s, workers] = await Promise.all([api("/v1/jobs/" + encodeURIComponent(job.id)), api("/v1/workers")]);
     job.status = s;
@@ -225,14 +228,15 @@ async function refreshJob() {
     for (const b of s.blocked_workers) mine.push(b.worker + " — blocked: " + b.reason);
     $("job-workers").replaceChildren(...(mine.length ? mine : ["none"]).map((t) => el("li", { text: t })));
     if (s.units_done !== job.version) {
-      job.version = s.units_done;
       if (s.units_done > 0) await refreshEnergy();
       refreshSteady(false);
+      // Only once the curve is in: a failed fetch is tried again on the next poll.
+      job.version = s.units_done;
     }
     if (s.phase === "done") await showOutputs();
     showError(null);
     stamp();
-  } catch (e) { showError(e); }
+  } catch (e) { showError(e); } finally { job.refreshing = false; }
 }
 
 async function action(kind, method, path, body = undefined) {
