@@ -1,6 +1,7 @@
 //! Camera paths per second for the default scene (640 × 480 × 200 bins unless told):
 //! `cargo run --release -p lux-common --example paths_per_second -- [brute|nee] [SPP] [REPEATS] [sobol|independent] [WIDTH HEIGHT] [encode]`.
 //! Prints one line per repeat and the median, for comparison with the original toy.
+//! `LUX_BENCH_SCENE=FILE.json` traces that scene instead of the gilded room.
 //! Each repeat times tracing (`render_unit` over all 64 × 64 tiles, one unit
 //! per tile) and, separately, the allocation and zeroing of the tiles'
 //! histograms; with `encode` also the chunk encoding a local render does
@@ -34,7 +35,14 @@ fn main() {
     let settings = RenderSettingsSpec { width, height, spp, estimator, sampler, ..Default::default() }
         .validate()
         .expect("valid settings");
-    let scene = Scene::gilded_room();
+    // LUX_BENCH_SCENE=FILE.json: another scene (e.g. the mitransient benchmark's room.json).
+    let scene = match std::env::var_os("LUX_BENCH_SCENE") {
+        Some(path) => {
+            let text = std::fs::read_to_string(&path).expect("scene file readable");
+            lux_common::scene::SceneSpec::parse(&text).expect("valid scene")
+        }
+        None => Scene::gilded_room(),
+    };
     let units = plan_units(width, height, spp, PlanShape { tile_size: 64, batch_spp: spp });
     let paths = width as f64 * height as f64 * spp as f64;
     let mut rates = Vec::new();
