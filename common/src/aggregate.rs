@@ -11,6 +11,7 @@ use crate::bvh::{Bvh, PrimitiveRef};
 use crate::mesh::TriangleRay;
 use crate::ray::Ray;
 use crate::shape::Shape;
+use crate::shape_batch::{QuadBatch, SphereBatch};
 use rayon::prelude::*;
 
 /// The nearest primitive along a ray: which object, which of its
@@ -36,6 +37,11 @@ pub struct Aggregate {
     linear: bool,
     /// Whether any shape is a mesh (else no ray is prepared for triangles).
     has_triangles: bool,
+    /// Scanned scenes: their spheres and their quads, each kind tested together ...
+    spheres: SphereBatch,
+    quads: QuadBatch,
+    /// ... and the other objects (disks, meshes), tested one by one.
+    others: Vec<u32>,
 }
 
 impl Aggregate {
@@ -53,7 +59,25 @@ impl Aggregate {
         }
         let linear = primitives.len() <= LINEAR_MAX_PRIMITIVES;
         let has_triangles = shapes.iter().any(|s| matches!(s, Shape::Mesh(_)));
-        Aggregate { bvh: Bvh::build(primitives), shapes, linear, has_triangles }
+        let sphere_of = |object: usize| match &shapes[object] {
+            Shape::Sphere(s) => Some((object as u32, s.clone())),
+            _ => None,
+        };
+        let quad_of = |object: usize| match &shapes[object] {
+            Shape::Quad(q) => Some((object as u32, q.clone())),
+            _ => None,
+        };
+        let scanned = if linear { 0..shapes.len() } else { 0..0 };
+        let spheres = SphereBatch::new(scanned.clone().filter_map(sphere_of)).expect("a scanned scene has few spheres");
+        let quads = QuadBatch::new(scanned.clone().filter_map(quad_of)).expect("a scanned scene has few quads");
+        let others =
+            scanned.filter(|&o| !matches!(shapes[o], Shape::Sphere(_) | Shape::Quad(_))).map(|o| o as u32).collect();
+        Aggregate { bvh: Bvh::build(primitives), shapes, linear, has_triangles, spheres, quads, others }
+    }
+
+    /// Whether [`Aggregate::closest_hit`] scans (few primitives) rather than traverses.
+    pub fn scans(&self) -> bool {
+        self.linear
     }
 
     /// The hierarchy (node count and memory, for the benchmark).
@@ -65,14 +89,14 @@ impl Aggregate {
     /// tested first; only a strictly nearer one replaces it.
     #[inline]
     pub fn closest_hit(&self, ray: &Ray, t_max_m: f64) -> Option<PrimitiveHit> {
-        if self.linear { self.closest_hit_linear(ray, t_max_m) } else { self.closest_hit_bvh(ray, t_max_m) }
+        if self.linear { self.closest_hit_scan(ray, t_max_m) } else { self.closest_hit_bvh(ray, t_max_m) }
     }
 
     /// Whether any primitive but those of object `skip` lies along the ray
     /// within (0, t_max_m); stops at the first one found.
     #[inline]
     pub fn any_hit(&self, ray: &Ray, t_max_m: f64, skip: u32) -> bool {
-        if self.linear { self.any_hit_linear(ray, t_max_m, skip) } else { self.any_hit_bvh(ray, t_max_m, skip) }
+        if self.linear { self.any_hit_scan(ray, t_max_m, skip) } else { self.any_hit_bvh(ray, t_max_m, skip) }
     }
 
     #[inline]
@@ -101,6 +125,53 @@ impl Aggregate {
                 self.shapes[p.object as usize].hit_primitive(p.index, ray, &tri, 0.0, t_max)
             })
             .is_some()
+    }
+
+    /// A small scene's closest hit: the spheres at once, the quads at once,
+    /// then the other shapes one by one. Ties go to the lower object index,
+    /// as in the oracle.
+    #[inline]
+    fn closest_hit_scan(&self, ray: &Ray, t_max_m: f64) -> Option<PrimitiveHit> {
+        let best = self.quads.closest_hit(ray, t_max_m, self.spheres.closest_hit(ray, t_max_m));
+        let mut best = best.map(|h| PrimitiveHit { object: h.object, primitive: 0, t_m: h.t_m });
+        if self.others.is_empty() {
+            return best;
+        }
+        let tri = self.triangle_ray(ray);
+        for &object in &self.others {
+            let shape = &self.shapes[object as usize];
+            for primitive in 0..shape.primitive_count() as u32 {
+                // Only a strictly nearer hit replaces the best, except that an
+                // equal one wins over a shape of a later object (the oracle's order).
+                let limit = match best {
+                    None => t_max_m,
+                    Some(b) if b.object > object => crate::shape_batch::just_above(b.t_m),
+                    Some(b) => b.t_m,
+                };
+                if let Some(t) = shape.hit_primitive(primitive, ray, &tri, 0.0, limit) {
+                    best = Some(PrimitiveHit { object, primitive, t_m: t });
+                }
+            }
+        }
+        best
+    }
+
+    /// A small scene's any hit: the spheres, the quads, then the other shapes.
+    #[inline]
+    fn any_hit_scan(&self, ray: &Ray, t_max_m: f64, skip: u32) -> bool {
+        if self.spheres.any_hit(ray, t_max_m, skip) || self.quads.any_hit(ray, t_max_m, skip) {
+            return true;
+        }
+        if self.others.is_empty() {
+            return false;
+        }
+        let tri = self.triangle_ray(ray);
+        self.others.iter().any(|&object| {
+            let shape = &self.shapes[object as usize];
+            object != skip
+                && (0..shape.primitive_count() as u32)
+                    .any(|i| shape.hit_primitive(i, ray, &tri, 0.0, t_max_m).is_some())
+        })
     }
 
     /// [`Aggregate::closest_hit`] by a scan over every primitive: the oracle.

@@ -33,6 +33,7 @@ pub mod scene;
 pub mod scene_file;
 pub mod settings;
 pub mod shape;
+pub mod shape_batch;
 pub mod transform;
 
 /// Speed of light in vacuum, metres per second (exact, by definition of the metre).

@@ -68,6 +68,11 @@ pub struct Quad {
 }
 
 impl Quad {
+    /// The unit normal n and the offset n·p of the quad's plane.
+    pub(crate) fn plane(&self) -> (DVec3, f64) {
+        (self.normal, self.plane_offset)
+    }
+
     /// `None` when the edges are degenerate (parallel or zero length).
     pub fn new(corner: DVec3, edge_u: DVec3, edge_v: DVec3) -> Option<Quad> {
         let n = edge_u.cross(edge_v);

@@ -28,6 +28,10 @@ fn agree(scene: &Scene, rays: u64, lo: DVec3, hi: DVec3, min_hits: u64) -> u64 {
         let t_max = if i % 3 == 0 { f64::INFINITY } else { s.next_f64() * (hi - lo).length() };
         let fast = aggregate.closest_hit_bvh(&ray, t_max);
         let slow = aggregate.closest_hit_linear(&ray, t_max);
+        if aggregate.scans() {
+            // The small-scene scan (spheres batched) answers exactly as the oracle, ties included.
+            assert_eq!(aggregate.closest_hit(&ray, t_max), slow, "ray {i}");
+        }
         match (fast, slow) {
             (None, None) => {}
             (Some(a), Some(b)) => {
@@ -40,7 +44,9 @@ fn agree(scene: &Scene, rays: u64, lo: DVec3, hi: DVec3, min_hits: u64) -> u64 {
             other => panic!("ray {i}: {other:?}"),
         }
         let skip = (s.next_f64() * objects) as u32;
-        assert_eq!(aggregate.any_hit_bvh(&ray, t_max, skip), aggregate.any_hit_linear(&ray, t_max, skip), "ray {i}");
+        let any = aggregate.any_hit_linear(&ray, t_max, skip);
+        assert_eq!(aggregate.any_hit_bvh(&ray, t_max, skip), any, "ray {i}");
+        assert_eq!(aggregate.any_hit(&ray, t_max, skip), any, "ray {i}");
     }
     // Enough hits that the comparison means something (many rays are short or leave the scene).
     assert!(hits >= min_hits, "only {hits} of {rays} rays hit");

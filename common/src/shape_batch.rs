@@ -1,0 +1,394 @@
+//! The spheres and quads of a small scene against one ray at once: the linear scan's fast path.
+//!
+//! Scanning shapes one call at a time ([`Shape::hit_primitive`]) made each
+//! sphere wait on the square root and division of the one before, behind a
+//! branch on the best distance so far. Here the spheres and the quads' planes
+//! are columns (structure of arrays) and a ray takes two passes: the first,
+//! over every shape, has no square root, division or branch and finds which
+//! shapes the ray may hit; the second finishes those only, independently of
+//! each other, so their latencies overlap. The arithmetic is the scalar
+//! tests' operation for operation (for spheres the near root from c/q and
+//! the ray's closest approach; quads call [`Quad::hit_distance`] itself), so
+//! each distance is the same f64 (tests `batch_distances_equal_the_scalar_test`,
+//! `quad_batch_equals_the_scalar_test`).
+//!
+//! [`Shape::hit_primitive`]: crate::shape::Shape::hit_primitive
+
+use crate::ray::Ray;
+use crate::shape::{Quad, Sphere};
+
+/// At most this many spheres, and as many quads: the aggregate scans only small scenes.
+pub const MAX_SPHERES: usize = crate::aggregate::LINEAR_MAX_PRIMITIVES;
+pub const MAX_QUADS: usize = crate::aggregate::LINEAR_MAX_PRIMITIVES;
+
+/// Columns of up to [`MAX_SPHERES`] spheres, each tagged with its object index.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SphereBatch {
+    len: usize,
+    cx: [f64; MAX_SPHERES],
+    cy: [f64; MAX_SPHERES],
+    cz: [f64; MAX_SPHERES],
+    radius: [f64; MAX_SPHERES],
+    object: [u32; MAX_SPHERES],
+}
+
+/// The nearest shape of a batch along a ray: its object index and distance, metres.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BatchHit {
+    pub object: u32,
+    pub t_m: f64,
+}
+
+impl Default for SphereBatch {
+    fn default() -> SphereBatch {
+        SphereBatch {
+            len: 0,
+            cx: [0.0; MAX_SPHERES],
+            cy: [0.0; MAX_SPHERES],
+            cz: [0.0; MAX_SPHERES],
+            radius: [0.0; MAX_SPHERES],
+            object: [u32::MAX; MAX_SPHERES],
+        }
+    }
+}
+
+/// The first pass's figures of one sphere (`Sphere::hit_distance`'s names).
+#[derive(Debug, Clone, Copy, Default)]
+struct Quadratic {
+    b: f64,
+    c: f64,
+    disc: f64,
+}
+
+impl Quadratic {
+    /// The second pass: the root that counts, as `Sphere::hit_distance`
+    /// picks it, or infinity.
+    #[inline(always)]
+    fn root(self, t_max_m: f64) -> f64 {
+        let Quadratic { b, c, disc } = self;
+        let q = b + disc.sqrt().copysign(b);
+        if c > 0.0 {
+            let near = c / q;
+            if near > 0.0 {
+                return if near < t_max_m { near } else { f64::INFINITY };
+            }
+        }
+        let (t0, t1) = if q == 0.0 { (0.0, 0.0) } else { (c / q, q) };
+        let (near, far) = if t0 <= t1 { (t0, t1) } else { (t1, t0) };
+        if near > 0.0 && near < t_max_m {
+            near
+        } else if far > 0.0 && far < t_max_m {
+            far
+        } else {
+            f64::INFINITY
+        }
+    }
+}
+
+/// The next f64 above a positive distance (`f64::next_up`, newer than this
+/// crate's minimum Rust): a limit that lets a hit at exactly `t_m` through.
+#[inline]
+pub(crate) fn just_above(t_m: f64) -> f64 {
+    debug_assert!(t_m > 0.0 && t_m.is_finite());
+    f64::from_bits(t_m.to_bits() + 1)
+}
+
+impl SphereBatch {
+    /// The spheres in the order given (ties go to the earlier one), or
+    /// `None` when there are more than [`MAX_SPHERES`].
+    pub fn new(spheres: impl IntoIterator<Item = (u32, Sphere)>) -> Option<SphereBatch> {
+        let mut batch = SphereBatch::default();
+        for (i, (object, sphere)) in spheres.into_iter().enumerate() {
+            if i >= MAX_SPHERES {
+                return None;
+            }
+            batch.cx[i] = sphere.center.x;
+            batch.cy[i] = sphere.center.y;
+            batch.cz[i] = sphere.center.z;
+            batch.radius[i] = sphere.radius;
+            batch.object[i] = object;
+            batch.len = i + 1;
+        }
+        Some(batch)
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// The first pass over every sphere: no square root, no division, no
+    /// branch. Returns the figures and a bit per sphere the ray may hit
+    /// within t_max (the others are behind it, beyond t_max or missed).
+    #[inline(always)]
+    #[allow(clippy::needless_range_loop)] // the columns are indexed together
+    fn candidates(&self, ray: &Ray, t_max_m: f64, out: &mut [Quadratic; MAX_SPHERES]) -> u32 {
+        let (o, d) = (ray.origin, ray.dir);
+        let mut mask = 0u32;
+        for i in 0..self.len {
+            let (fx, fy, fz) = (o.x - self.cx[i], o.y - self.cy[i], o.z - self.cz[i]);
+            let radius = self.radius[i];
+            let b = -(fx * d.x + fy * d.y + fz * d.z);
+            let r2 = radius * radius;
+            let c = (fx * fx + fy * fy + fz * fz) - r2;
+            let (px, py, pz) = (fx + b * d.x, fy + b * d.y, fz + b * d.z);
+            let disc = r2 - (px * px + py * py + pz * pz);
+            let away = c > 0.0 && (b <= 0.0 || b - radius >= t_max_m);
+            out[i] = Quadratic { b, c, disc };
+            mask |= u32::from(!away & (disc >= 0.0)) << i;
+        }
+        mask
+    }
+
+    /// Distance to sphere `i` within (0, t_max_m), infinity on a miss (tests).
+    #[cfg(test)]
+    fn distance(&self, i: usize, ray: &Ray, t_max_m: f64) -> f64 {
+        let mut q = [Quadratic::default(); MAX_SPHERES];
+        let mask = self.candidates(ray, t_max_m, &mut q);
+        if mask & (1 << i) == 0 { f64::INFINITY } else { q[i].root(t_max_m) }
+    }
+
+    /// The nearest sphere hit within (0, t_max_m); ties go to the earlier sphere.
+    #[inline]
+    pub fn closest_hit(&self, ray: &Ray, t_max_m: f64) -> Option<BatchHit> {
+        let mut q = [Quadratic::default(); MAX_SPHERES];
+        let mut mask = self.candidates(ray, t_max_m, &mut q);
+        let mut best = BatchHit { object: u32::MAX, t_m: t_max_m };
+        while mask != 0 {
+            let i = mask.trailing_zeros() as usize;
+            mask &= mask - 1;
+            let t = q[i].root(t_max_m);
+            if t < best.t_m {
+                best = BatchHit { object: self.object[i], t_m: t };
+            }
+        }
+        (best.object != u32::MAX).then_some(best)
+    }
+
+    /// Whether a sphere other than object `skip` lies along the ray within (0, t_max_m).
+    #[inline]
+    pub fn any_hit(&self, ray: &Ray, t_max_m: f64, skip: u32) -> bool {
+        let mut q = [Quadratic::default(); MAX_SPHERES];
+        let mut mask = self.candidates(ray, t_max_m, &mut q);
+        while mask != 0 {
+            let i = mask.trailing_zeros() as usize;
+            mask &= mask - 1;
+            if self.object[i] != skip && q[i].root(t_max_m) < t_max_m {
+                return true;
+            }
+        }
+        false
+    }
+}
+
+/// Up to [`MAX_QUADS`] quads, each tagged with its object index: their
+/// planes as columns for the first pass, the quads themselves for the second.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct QuadBatch {
+    nx: [f64; MAX_QUADS],
+    ny: [f64; MAX_QUADS],
+    nz: [f64; MAX_QUADS],
+    offset: [f64; MAX_QUADS],
+    quads: Vec<(u32, Quad)>,
+}
+
+impl QuadBatch {
+    /// The quads in the order given, or `None` when there are more than [`MAX_QUADS`].
+    pub fn new(quads: impl IntoIterator<Item = (u32, Quad)>) -> Option<QuadBatch> {
+        let mut batch = QuadBatch::default();
+        for (i, (object, quad)) in quads.into_iter().enumerate() {
+            if i >= MAX_QUADS {
+                return None;
+            }
+            let (n, offset) = quad.plane();
+            (batch.nx[i], batch.ny[i], batch.nz[i], batch.offset[i]) = (n.x, n.y, n.z, offset);
+            batch.quads.push((object, quad));
+        }
+        Some(batch)
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.quads.is_empty()
+    }
+
+    /// The first pass: a bit per quad whose plane the ray crosses ahead of
+    /// it, not beyond t_max. The test is looser than the quad's own (which
+    /// the second pass applies), so it never drops a quad that test keeps.
+    #[inline(always)]
+    fn candidates(&self, ray: &Ray, t_max_m: f64) -> u32 {
+        let (o, d) = (ray.origin, ray.dir);
+        let mut mask = 0u32;
+        for i in 0..self.quads.len() {
+            let denom = self.nx[i] * d.x + self.ny[i] * d.y + self.nz[i] * d.z;
+            let num = self.offset[i] - (self.nx[i] * o.x + self.ny[i] * o.y + self.nz[i] * o.z);
+            // t = num / denom > 0 without the division, and |t| ≤ t_max with
+            // slack for rounding (the exact test is the second pass's).
+            let ahead = (num > 0.0) == (denom > 0.0) && num != 0.0 && denom.abs() >= 1e-14;
+            let near = num.abs() <= t_max_m * denom.abs() * (1.0 + 1e-9);
+            mask |= u32::from(ahead & near) << i;
+        }
+        mask
+    }
+
+    /// Folds the quads' hits into `best` (the nearest so far, or `None`
+    /// within t_max_m): a nearer hit replaces it, and so does an equal one of
+    /// an earlier object.
+    #[inline]
+    pub fn closest_hit(&self, ray: &Ray, t_max_m: f64, mut best: Option<BatchHit>) -> Option<BatchHit> {
+        let mut mask = self.candidates(ray, best.map_or(t_max_m, |b| b.t_m));
+        while mask != 0 {
+            let i = mask.trailing_zeros() as usize;
+            mask &= mask - 1;
+            let (object, quad) = &self.quads[i];
+            let limit = match best {
+                None => t_max_m,
+                Some(b) if b.object > *object => just_above(b.t_m),
+                Some(b) => b.t_m,
+            };
+            if let Some(t) = quad.hit_distance(ray, 0.0, limit) {
+                best = Some(BatchHit { object: *object, t_m: t });
+            }
+        }
+        best
+    }
+
+    /// Whether a quad other than object `skip` lies along the ray within (0, t_max_m).
+    #[inline]
+    pub fn any_hit(&self, ray: &Ray, t_max_m: f64, skip: u32) -> bool {
+        let mut mask = self.candidates(ray, t_max_m);
+        while mask != 0 {
+            let i = mask.trailing_zeros() as usize;
+            mask &= mask - 1;
+            let (object, quad) = &self.quads[i];
+            if *object != skip && quad.hit_distance(ray, 0.0, t_max_m).is_some() {
+                return true;
+            }
+        }
+        false
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sampler::SampleStream;
+    use crate::sampling::square_to_uniform_sphere;
+    use glam::DVec3;
+
+    /// The gilded room's sizes: 1 km walls a metre away and centimetre spheres.
+    fn spheres() -> Vec<Sphere> {
+        vec![
+            Sphere { center: DVec3::new(0.0, -1000.0, 0.0), radius: 1000.0 },
+            Sphere { center: DVec3::new(0.0, 1002.5, 0.0), radius: 1000.0 },
+            Sphere { center: DVec3::new(-1001.5, 0.0, 0.0), radius: 1000.0 },
+            Sphere { center: DVec3::new(0.0, 0.0, -1003.0), radius: 1000.0 },
+            Sphere { center: DVec3::new(0.3, 0.4, -1.0), radius: 0.4 },
+            Sphere { center: DVec3::new(-0.5, 0.3, -1.5), radius: 0.3 },
+            Sphere { center: DVec3::new(0.0, 2.3, -1.0), radius: 0.04 },
+        ]
+    }
+
+    /// Regression guard for the fast path: for rays from inside, outside and
+    /// on the spheres, every distance is bit-identical to the scalar test's
+    /// (the same operations in the same order), with and without a t_max cut.
+    #[test]
+    fn batch_distances_equal_the_scalar_test() {
+        let spheres = spheres();
+        let batch = SphereBatch::new(spheres.iter().enumerate().map(|(i, s)| (i as u32, s.clone()))).expect("fits");
+        let mut stream = SampleStream::new(7, 0, 0);
+        let mut hits = 0;
+        for i in 0..20_000 {
+            let origin = match i % 3 {
+                0 => (stream.next_3d() - DVec3::splat(0.5)) * DVec3::new(3.0, 2.5, 3.0) + DVec3::new(0.0, 1.2, -1.5),
+                1 => (stream.next_3d() - DVec3::splat(0.5)) * 3000.0,
+                _ => {
+                    // On a sphere's surface, as a bounce leaves it.
+                    let s = &spheres[i % spheres.len()];
+                    s.center + square_to_uniform_sphere(stream.next_2d()) * s.radius
+                }
+            };
+            let ray = Ray { origin, dir: square_to_uniform_sphere(stream.next_2d()) };
+            let t_max = if i % 2 == 0 { f64::INFINITY } else { 2.0 * stream.next_f64() };
+            for (k, s) in spheres.iter().enumerate() {
+                let got = batch.distance(k, &ray, t_max);
+                let want = s.hit_distance(&ray, 0.0, t_max).unwrap_or(f64::INFINITY);
+                assert_eq!(got.to_bits(), want.to_bits(), "ray {i}, sphere {k}: {got} vs {want}");
+                hits += usize::from(want.is_finite());
+            }
+            let nearest = spheres
+                .iter()
+                .enumerate()
+                .filter_map(|(k, s)| s.hit_distance(&ray, 0.0, t_max).map(|t| (k as u32, t)))
+                .fold(None::<(u32, f64)>, |best, (k, t)| match best {
+                    Some((_, bt)) if bt <= t => best,
+                    _ => Some((k, t)),
+                });
+            assert_eq!(batch.closest_hit(&ray, t_max).map(|h| (h.object, h.t_m)), nearest, "ray {i}");
+            for skip in [u32::MAX, 0, 6] {
+                let any = spheres
+                    .iter()
+                    .enumerate()
+                    .any(|(k, s)| k as u32 != skip && s.hit_distance(&ray, 0.0, t_max).is_some());
+                assert_eq!(batch.any_hit(&ray, t_max, skip), any, "ray {i}, skip {skip}");
+            }
+        }
+        // The rays must exercise hits, not only misses.
+        assert!(hits > 10_000, "{hits} hits");
+    }
+
+    /// The quads' two passes keep every hit the scalar test finds (and find
+    /// no other), including rays along and nearly along a plane.
+    #[test]
+    fn quad_batch_equals_the_scalar_test() {
+        let room = [
+            Quad::new(DVec3::new(-1.0, 0.0, 1.0), DVec3::new(2.0, 0.0, 0.0), DVec3::new(0.0, 0.0, -3.0)),
+            Quad::new(DVec3::new(-1.0, 2.5, -2.0), DVec3::new(2.0, 0.0, 0.0), DVec3::new(0.0, 0.0, 3.0)),
+            Quad::new(DVec3::new(-1.0, 0.0, -2.0), DVec3::new(2.0, 0.0, 0.0), DVec3::new(0.0, 2.5, 0.0)),
+            Quad::new(DVec3::new(-1.0, 0.0, 1.0), DVec3::new(0.0, 0.0, -3.0), DVec3::new(0.0, 2.5, 0.0)),
+            Quad::new(DVec3::new(0.2, 0.3, -0.5), DVec3::new(0.1, 0.0, 0.0), DVec3::new(0.0, 0.1, 0.05)),
+        ]
+        .map(|q| q.expect("valid quad"));
+        let batch = QuadBatch::new(room.iter().enumerate().map(|(i, q)| (2 * i as u32 + 1, q.clone()))).expect("fits");
+        let mut stream = SampleStream::new(11, 0, 0);
+        let mut hits = 0;
+        for i in 0..20_000 {
+            let origin =
+                (stream.next_3d() - DVec3::splat(0.5)) * DVec3::new(2.2, 2.7, 3.2) + DVec3::new(0.0, 1.25, -0.5);
+            let mut dir = square_to_uniform_sphere(stream.next_2d());
+            if i % 5 == 0 {
+                dir.y *= 1e-12; // grazing the floor and ceiling
+                dir = dir.normalize();
+            }
+            let ray = Ray { origin, dir };
+            let t_max = if i % 2 == 0 { f64::INFINITY } else { 3.0 * stream.next_f64() };
+            let want = room
+                .iter()
+                .enumerate()
+                .filter_map(|(k, q)| {
+                    q.hit_distance(&ray, 0.0, t_max).map(|t| BatchHit { object: 2 * k as u32 + 1, t_m: t })
+                })
+                .fold(None::<BatchHit>, |best, h| match best {
+                    Some(b) if b.t_m <= h.t_m => best,
+                    _ => Some(h),
+                });
+            hits += usize::from(want.is_some());
+            assert_eq!(batch.closest_hit(&ray, t_max, None), want, "ray {i}");
+            for skip in [u32::MAX, 1, 9] {
+                let any = room
+                    .iter()
+                    .enumerate()
+                    .any(|(k, q)| 2 * k as u32 + 1 != skip && q.hit_distance(&ray, 0.0, t_max).is_some());
+                assert_eq!(batch.any_hit(&ray, t_max, skip), any, "ray {i}, skip {skip}");
+            }
+        }
+        // About half the rays hit (origins spread past the walls, short t_max):
+        // enough that agreement means something.
+        assert!(hits > 5_000, "{hits} hits");
+    }
+
+    #[test]
+    fn more_spheres_than_the_batch_holds_are_refused() {
+        let s = Sphere { center: DVec3::ZERO, radius: 1.0 };
+        assert!(SphereBatch::new((0..MAX_SPHERES as u32).map(|i| (i, s.clone()))).is_some());
+        assert!(SphereBatch::new((0..=MAX_SPHERES as u32).map(|i| (i, s.clone()))).is_none());
+    }
+}
