@@ -26,6 +26,10 @@ pub const PILOT_SAMPLES: u64 = 64;
 pub const PILOT_MIN_SECONDS: f64 = 0.2;
 /// And at most this many rounds (a cap for very fast scenes).
 pub const PILOT_MAX_ROUNDS: u32 = 64;
+/// Nor more than this fraction of the job's own paths (after its first
+/// round): the pilot's paths are not part of the render, so a small job
+/// pays at most about this much for its estimate.
+pub const PILOT_MAX_JOB_FRACTION: f64 = 0.05;
 
 /// The pilot's measurement and what it predicts.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -119,6 +123,12 @@ pub fn pilot_units(job: &ValidJob, round: u32) -> Vec<Unit> {
         .collect()
 }
 
+/// Whether the pilot stops after a round: it has run long enough, or traced
+/// its share of the job's `paths` (or all of them).
+fn pilot_done(elapsed_s: f64, pilot_paths: u64, paths: u64) -> bool {
+    elapsed_s >= PILOT_MIN_SECONDS || pilot_paths as f64 >= PILOT_MAX_JOB_FRACTION * paths as f64
+}
+
 /// Runs the pilot on rayon's pool and extrapolates it to `paths` camera paths.
 pub fn estimate_trace(job: &ValidJob, paths: u64) -> Result<TraceEstimate, RenderError> {
     let started = Instant::now();
@@ -127,7 +137,7 @@ pub fn estimate_trace(job: &ValidJob, paths: u64) -> Result<TraceEstimate, Rende
         let units = pilot_units(job, round);
         units.par_iter().try_for_each(|u| render_unit(&job.scene, &job.settings, u).map(drop))?;
         pilot_paths += units.iter().map(|u| u.samples.count).sum::<u64>();
-        if started.elapsed().as_secs_f64() >= PILOT_MIN_SECONDS || pilot_paths >= paths {
+        if pilot_done(started.elapsed().as_secs_f64(), pilot_paths, paths) {
             break;
         }
     }
@@ -175,6 +185,19 @@ mod tests {
         let j = job(4, 3, 2);
         let e = estimate_trace(&j, 24).expect("pilot");
         assert_eq!(e.pilot_paths, 24, "stops once it traced as many paths as the job: {e:?}");
+    }
+
+    /// Regression: the pilot took its 0.2 s even for a job whose tracing
+    /// takes a second, a fifth of that render's fixed cost.
+    #[test]
+    fn a_small_job_pilots_at_most_its_share_of_its_paths() {
+        let paths = 160 * 120 * 64;
+        let round = PILOT_PIXELS * PILOT_SAMPLES;
+        assert!(!pilot_done(0.01, round, paths), "one round is 0.7 % of this job");
+        assert!(!pilot_done(0.01, 7 * round, paths), "seven rounds are 4.7 %");
+        assert!(pilot_done(0.01, 8 * round, paths), "eight are 5.3 %");
+        assert!(pilot_done(PILOT_MIN_SECONDS, round, 1000 * paths), "the time limit still holds");
+        assert!(!pilot_done(0.01, 8 * round, 1000 * paths), "a big job pilots for the full time");
     }
 
     #[test]
