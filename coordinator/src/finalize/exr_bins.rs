@@ -1,4 +1,4 @@
-//! The per-bin linear EXR files (`exr/bin_NNNN.exr`), and reading them back.
+//! The per-bin linear EXR files (`exr/bin_NNNN.exr`).
 
 use super::{FinalReport, FinalizeError, Frame, OutputWriter, Shard, output_error};
 use crate::store::replace_file;
@@ -16,6 +16,18 @@ pub enum ExrPrecision {
     Float,
     /// Half floats: half the disk, 11 bits of mantissa.
     Half,
+}
+
+impl ExrPrecision {
+    /// `v` as its EXR file stores it, widened to f32: what a reader of the
+    /// file sees, so the frames tone-mapped from memory equal frames
+    /// tone-mapped from the files.
+    pub fn stored(self, v: f64) -> f32 {
+        match self {
+            ExrPrecision::Float => v as f32,
+            ExrPrecision::Half => f16::from_f64(v).to_f32(),
+        }
+    }
 }
 
 /// Writes each bin of each shard as `exr/bin_NNNN.exr`, bins in parallel.
@@ -49,8 +61,10 @@ impl OutputWriter for ExrBins {
 
 /// Linear RGB EXR of a row-major f64 RGB plane, written atomically.
 pub fn write_exr(path: &Path, w: usize, h: usize, plane: &[f64], precision: ExrPrecision) -> Result<(), FinalizeError> {
+    // RLE, not ZIP: on this project's volumes (mostly black bins, noisy
+    // lit ones) it was 4 % larger and 3-4 times cheaper to write (README, "Speed").
     let encoding =
-        Encoding { compression: Compression::ZIP16, blocks: Blocks::ScanLines, line_order: LineOrder::Increasing };
+        Encoding { compression: Compression::RLE, blocks: Blocks::ScanLines, line_order: LineOrder::Increasing };
     let at = |x: usize, y: usize, c: usize| plane[(y * w + x) * 3 + c];
     let mut bytes = Cursor::new(Vec::new());
     let result = match precision {
@@ -60,6 +74,9 @@ pub fn write_exr(path: &Path, w: usize, h: usize, plane: &[f64], precision: ExrP
             SpecificChannels::rgb(|Vec2(x, y)| (at(x, y, 0) as f32, at(x, y, 1) as f32, at(x, y, 2) as f32)),
         )
         .write()
+        // The bins are already written in parallel; exr's own parallel
+        // writer would start a thread pool per file.
+        .non_parallel()
         .to_buffered(&mut bytes),
         ExrPrecision::Half => Image::from_encoded_channels(
             (w, h),
@@ -69,6 +86,9 @@ pub fn write_exr(path: &Path, w: usize, h: usize, plane: &[f64], precision: ExrP
             }),
         )
         .write()
+        // The bins are already written in parallel; exr's own parallel
+        // writer would start a thread pool per file.
+        .non_parallel()
         .to_buffered(&mut bytes),
     };
     result.map_err(|e| output_error(path, e))?;
@@ -76,7 +96,9 @@ pub fn write_exr(path: &Path, w: usize, h: usize, plane: &[f64], precision: ExrP
     Ok(())
 }
 
-/// Reads an RGB EXR back as a row-major f64 RGB plane.
+/// Reads an RGB EXR back as a row-major f64 RGB plane (the tests compare
+/// the frames with what the files hold).
+#[cfg(test)]
 pub fn read_exr(path: &Path) -> Result<Vec<f64>, FinalizeError> {
     let image = read()
         .no_deep_data()

@@ -1,10 +1,12 @@
 //! Finalisation: from a complete job's accumulators to the movie, one full-frame shard at a time.
 //!
 //! The driver loads one full-frame shard of the volume at a time (the store
-//! sized shards to a memory budget), measures each bin (energy, luminance
-//! histogram) and hands the shard to every [`OutputWriter`] in turn. After the
-//! last shard it knows the movie's one global exposure and lets each writer
-//! finish. A new output format is one new writer in its own file.
+//! sized shards to a memory budget) and measures each bin (energy, luminance
+//! histogram); from all of them it knows the movie's one global exposure.
+//! Then it hands each shard to every [`OutputWriter`] in turn, and lets each
+//! writer finish. A volume of one shard is read once and kept between the
+//! two; a larger one is read twice. A new output format is one new writer in
+//! its own file.
 
 mod exr_bins;
 mod frames;
@@ -23,7 +25,7 @@ pub use preview::preview_png;
 pub use record::write_render_record;
 pub use video::{MovieEncoder, find_ffmpeg};
 
-use crate::store::{JobStore, StoreError};
+use crate::store::{Accumulator, JobStore, StoreError};
 use lux_common::emitter_mask::{EmitterMask, emitter_mask};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -101,6 +103,9 @@ impl Frame {
 pub struct Shard<'a> {
     pub first_bin: u32,
     pub planes: &'a [f64],
+    /// The movie's exposure (what multiplies radiance in the frames),
+    /// measured over every shard before the first is written.
+    pub exposure: f64,
 }
 
 /// One output format: fed every shard in bin order, then finished once the
@@ -133,17 +138,28 @@ pub fn finalize(
         bins: settings.bins().count(),
         out: out.to_path_buf(),
     };
-    // Frames read back the bins the EXR writer wrote, and the video reads the frames.
+    // The movie is encoded from the frames as they are made (no PNG read back).
+    let stream = match movie {
+        MovieEncoder::H264 => Some(video::MovieStream::start(&frame)?),
+        MovieEncoder::Ffmpeg | MovieEncoder::None => None,
+    };
     let mut writers: Vec<Box<dyn OutputWriter>> = vec![
         Box::new(exr_bins::ExrBins::new(precision)),
         Box::new(steady::SteadyImage::new(&frame)),
-        Box::new(frames::Frames),
+        Box::new(frames::Frames::new(precision, stream)),
         Box::new(video::Video { encoder: movie }),
     ];
     let mut energy = vec![0.0f64; frame.bins as usize];
+    let started = std::time::Instant::now();
     let mask = emitter_mask(&store.job.scene, settings.width(), settings.height());
     let (mut unmasked, mut all) = (LuminanceHistogram::default(), LuminanceHistogram::default());
-    for shard in 0..store.shard_count() {
+    let shards = store.shard_count();
+    // The exposure needs every bin before the first frame: a measuring pass,
+    // keeping the shard when there is only one. A larger volume is read from
+    // the store again rather than held whole (bounded memory) or read back
+    // from its EXR files (ZIP-inflating them cost more than the store's LZ4).
+    let mut kept = None;
+    for shard in 0..shards {
         let (first, count) = store.shard_range(shard);
         let planes = load_shard(store, &frame, shard, count as usize)?;
         let measured: Vec<Measured> = planes.par_chunks(frame.plane_len()).map(|p| measure(p, &mask)).collect();
@@ -152,12 +168,28 @@ pub fn finalize(
             unmasked.merge(&m.unmasked);
             all.merge(&m.all);
         }
-        let shard = Shard { first_bin: first, planes: &planes };
-        for writer in &mut writers {
-            writer.shard(&frame, &shard)?;
+        if shards == 1 {
+            kept = Some(planes);
         }
     }
     let exposure = movie_exposure(&unmasked, &all, settings.spec().exposure_stops);
+    let measure_seconds = started.elapsed().as_secs_f64();
+    // Where finalisation's time goes (LUX_LOG=lux_coordinator=debug), per
+    // writer in the order of `writers`.
+    let mut seconds = vec![0.0; writers.len()];
+    for shard in 0..shards {
+        let (first, count) = store.shard_range(shard);
+        let planes = match kept.take() {
+            Some(planes) => planes,
+            None => load_shard(store, &frame, shard, count as usize)?,
+        };
+        let shard = Shard { first_bin: first, planes: &planes, exposure: exposure.exposure };
+        for (writer, seconds) in writers.iter_mut().zip(&mut seconds) {
+            let started = std::time::Instant::now();
+            writer.shard(&frame, &shard)?;
+            *seconds += started.elapsed().as_secs_f64();
+        }
+    }
     let mut report = FinalReport {
         exposure: exposure.exposure,
         auto_exposure: exposure.auto,
@@ -172,33 +204,54 @@ pub fn finalize(
         movie_error: None,
         video_command: String::new(),
     };
-    for writer in &mut writers {
+    for (writer, seconds) in writers.iter_mut().zip(&mut seconds) {
+        let started = std::time::Instant::now();
         writer.finish(&frame, &mut report)?;
+        *seconds += started.elapsed().as_secs_f64();
     }
+    tracing::debug!(
+        job = %store.job.id,
+        shards,
+        measure_seconds,
+        exr_seconds = seconds[0],
+        steady_seconds = seconds[1],
+        frames_and_movie_seconds = seconds[2],
+        ffmpeg_seconds = seconds[3],
+        "finalisation's parts"
+    );
     Ok(report)
 }
 
 /// Shard `shard` (`count` bins) of the whole frame, divided by the samples per pixel.
 fn load_shard(store: &JobStore, frame: &Frame, shard: usize, count: usize) -> Result<Vec<f64>, FinalizeError> {
-    let (w, h) = (frame.width, frame.height);
+    let w = frame.width;
     let inv_spp = 1.0 / store.job.settings.spp() as f64;
     // planes[bin][y][x][c]
     let mut planes = vec![0.0f64; count * frame.plane_len()];
-    for tile in 0..store.job.tile_count() as usize {
-        let Some(acc) = store.read_accumulator(shard, tile)? else { continue };
-        let t = acc.header.tile;
-        for ty in 0..t.height as usize {
-            for tx in 0..t.width as usize {
-                let src = &acc.sums[(ty * t.width as usize + tx) * count * 3..][..count * 3];
-                let (x, y) = (t.x0 as usize + tx, t.y0 as usize + ty);
-                for b in 0..count {
-                    let dst = ((b * h + y) * w + x) * 3;
-                    for c in 0..3 {
-                        planes[dst + c] = src[b * 3 + c] * inv_spp;
+    let tiles = store.job.tile_count() as usize;
+    // A few tiles at a time on all cores: each read (file, CRC, LZ4) on
+    // its own, then scattered bin by bin (each bin's plane is one task's),
+    // so memory stays at the shard and a few tiles.
+    let batch = 2 * rayon::current_num_threads().max(1);
+    for start in (0..tiles).step_by(batch) {
+        let accs: Vec<Option<Accumulator>> = (start..(start + batch).min(tiles))
+            .into_par_iter()
+            .map(|tile| store.read_accumulator(shard, tile))
+            .collect::<Result<_, StoreError>>()?;
+        planes.par_chunks_mut(frame.plane_len()).enumerate().for_each(|(b, plane)| {
+            for acc in accs.iter().flatten() {
+                let t = acc.header.tile;
+                for ty in 0..t.height as usize {
+                    let row = &mut plane[((t.y0 as usize + ty) * w + t.x0 as usize) * 3..][..t.width as usize * 3];
+                    for (tx, dst) in row.chunks_exact_mut(3).enumerate() {
+                        let src = &acc.sums[((ty * t.width as usize + tx) * count + b) * 3..][..3];
+                        for c in 0..3 {
+                            dst[c] = src[c] * inv_spp;
+                        }
                     }
                 }
             }
-        }
+        });
     }
     Ok(planes)
 }

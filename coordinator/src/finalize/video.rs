@@ -1,4 +1,4 @@
-//! The movie (`video.mp4`) from the frames: encoded in process (H.264), or by ffmpeg when asked.
+//! The movie (`video.mp4`): encoded in process (H.264) from the frames as they are made, or by ffmpeg from the PNGs when asked.
 
 use super::h264::{H264Movie, MOVIE_FPS, MovieError};
 use super::{FinalReport, FinalizeError, Frame, OutputWriter, output_error};
@@ -17,8 +17,9 @@ pub enum MovieEncoder {
     None,
 }
 
-/// Encodes the frames with `encoder`; the report always carries the ffmpeg
-/// command, for a person to run it by hand.
+/// Runs ffmpeg when it is the encoder; the report always carries the ffmpeg
+/// command, for a person to run it by hand. The in-process movie is a
+/// [`MovieStream`] the frames writer feeds.
 #[derive(Debug)]
 pub struct Video {
     pub encoder: MovieEncoder,
@@ -33,67 +34,108 @@ impl OutputWriter for Video {
         report.video_command = format!(
             "ffmpeg -y -framerate {MOVIE_FPS} -i {pattern} -vf pad=ceil(iw/2)*2:ceil(ih/2)*2 -c:v libx264 -pix_fmt yuv420p -crf 18 {VIDEO_FILE}"
         );
-        match self.encoder {
-            MovieEncoder::None => {}
-            MovieEncoder::Ffmpeg => report.video = encode_with_ffmpeg(&frame.out, &pattern)?,
-            MovieEncoder::H264 => match encode_h264(frame) {
-                Ok(path) => report.video = Some(path),
-                // The encoder refused (a frame past H.264's or MP4's size
-                // limits): the frames and EXRs stand, the record says why
-                // there is no movie.
-                Err(Skipped::Encoder(e)) => {
-                    tracing::warn!(error = %e, "no movie");
-                    report.movie_error = Some(e.to_string());
-                }
-                Err(Skipped::Output(e)) => return Err(e),
-            },
+        if self.encoder == MovieEncoder::Ffmpeg {
+            report.video = encode_with_ffmpeg(&frame.out, &pattern)?;
         }
         Ok(())
     }
 }
 
-enum Skipped {
-    Encoder(MovieError),
-    Output(FinalizeError),
+/// The in-process movie, fed each frame's sRGB bytes in bin order as the
+/// frames are made (so no PNG is read back), written to
+/// `.video.mp4.partial` and renamed into place whole by [`MovieStream::finish`];
+/// dropped unfinished (finalisation failed), it removes the partial file.
+pub struct MovieStream {
+    movie: Option<H264Movie<std::io::BufWriter<std::fs::File>>>,
+    partial: PathBuf,
+    target: PathBuf,
+    /// Why there will be no movie: the encoder refused (a frame past
+    /// H.264's or MP4's size limits); the frames and EXRs stand.
+    refused: Option<MovieError>,
+    seconds: f64,
 }
 
-/// Encodes the frame PNGs (one in memory at a time) into `video.mp4`,
-/// written beside it and renamed into place whole.
-fn encode_h264(frame: &Frame) -> Result<PathBuf, Skipped> {
-    let target = frame.out.join(VIDEO_FILE);
-    let partial = frame.out.join(format!(".{VIDEO_FILE}.partial"));
-    // I/O errors stay I/O errors (a full disk pauses the job, as for the other outputs).
-    let out_err = |e: std::io::Error| Skipped::Output(StoreError::Io { path: target.clone(), source: e }.into());
-    let started = std::time::Instant::now();
-    let result = (|| {
-        let file = std::fs::File::create(&partial).map_err(out_err)?;
-        let mut movie =
-            H264Movie::new(std::io::BufWriter::new(file), frame.width, frame.height).map_err(Skipped::Encoder)?;
-        for bin in 0..frame.bins {
-            let path = frame.out.join("frames").join(format!("{}.png", frame.bin_name("frame_", bin)));
-            let rgb = image::open(&path).map_err(|e| Skipped::Output(output_error(&path, e)))?.into_rgb8();
-            movie.push(rgb.as_raw()).map_err(|e| classify(e, &target))?;
-        }
-        let file =
-            movie.finish().map_err(|e| classify(e, &target))?.into_inner().map_err(|e| out_err(e.into_error()))?;
-        file.sync_all().map_err(out_err)?;
-        std::fs::rename(&partial, &target).map_err(out_err)
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&partial);
-    } else {
-        tracing::info!(frames = frame.bins, seconds = started.elapsed().as_secs_f64(), "movie encoded");
+impl std::fmt::Debug for MovieStream {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("MovieStream").field("target", &self.target).field("refused", &self.refused).finish()
     }
-    result.map(|()| target)
 }
 
-/// A write that failed is the output's error (a full disk); the rest is the encoder's.
-fn classify(e: MovieError, target: &Path) -> Skipped {
-    match e {
-        MovieError::Mux(mp4::Error::IoError(source)) => {
-            Skipped::Output(StoreError::Io { path: target.to_path_buf(), source }.into())
+impl MovieStream {
+    /// Starts `video.mp4` for `frame`'s frames.
+    pub fn start(frame: &Frame) -> Result<MovieStream, FinalizeError> {
+        let target = frame.out.join(VIDEO_FILE);
+        let partial = frame.out.join(format!(".{VIDEO_FILE}.partial"));
+        let mut stream = MovieStream { movie: None, partial, target, refused: None, seconds: 0.0 };
+        // Before any other output: the folder may not exist yet.
+        std::fs::create_dir_all(&frame.out).map_err(|e| stream.io_error(e))?;
+        let file = std::fs::File::create(&stream.partial).map_err(|e| stream.io_error(e))?;
+        match H264Movie::new(std::io::BufWriter::new(file), frame.width, frame.height) {
+            Ok(movie) => stream.movie = Some(movie),
+            Err(e) => stream.refuse(e),
         }
-        other => Skipped::Encoder(other),
+        Ok(stream)
+    }
+
+    /// Appends the next frame (`width × height` sRGB bytes, row-major).
+    pub fn push(&mut self, rgb: &[u8]) -> Result<(), FinalizeError> {
+        let Some(movie) = &mut self.movie else { return Ok(()) };
+        let started = std::time::Instant::now();
+        let pushed = movie.push(rgb);
+        self.seconds += started.elapsed().as_secs_f64();
+        pushed.or_else(|e| self.failed(e))
+    }
+
+    /// Closes the movie and moves it into place; the report gets its path,
+    /// or why the encoder made none.
+    pub fn finish(mut self, frames: u32, report: &mut FinalReport) -> Result<(), FinalizeError> {
+        if let Some(movie) = self.movie.take() {
+            match movie.finish() {
+                Ok(writer) => {
+                    let file = writer.into_inner().map_err(|e| self.io_error(e.into_error()))?;
+                    file.sync_all().map_err(|e| self.io_error(e))?;
+                    std::fs::rename(&self.partial, &self.target).map_err(|e| self.io_error(e))?;
+                    tracing::info!(frames, seconds = self.seconds, "movie encoded");
+                    report.video = Some(self.target.clone());
+                }
+                Err(e) => self.failed(e)?,
+            }
+        }
+        if let Some(e) = &self.refused {
+            tracing::warn!(error = %e, "no movie");
+            report.movie_error = Some(e.to_string());
+        }
+        Ok(())
+    }
+
+    /// An encoder error: a write that failed is the output's error (a full
+    /// disk pauses the job, as for the other outputs); the rest is the
+    /// encoder refusing, which leaves the job without a movie.
+    fn failed(&mut self, e: MovieError) -> Result<(), FinalizeError> {
+        match e {
+            MovieError::Mux(mp4::Error::IoError(source)) => Err(self.io_error(source)),
+            other => {
+                self.refuse(other);
+                Ok(())
+            }
+        }
+    }
+
+    fn refuse(&mut self, e: MovieError) {
+        self.movie = None;
+        let _ = std::fs::remove_file(&self.partial);
+        self.refused = Some(e);
+    }
+
+    fn io_error(&self, source: std::io::Error) -> FinalizeError {
+        StoreError::Io { path: self.target.clone(), source }.into()
+    }
+}
+
+impl Drop for MovieStream {
+    fn drop(&mut self) {
+        // Finished, the partial file was renamed away; otherwise it is half a movie.
+        let _ = std::fs::remove_file(&self.partial);
     }
 }
 

@@ -142,15 +142,56 @@ fn extreme_radiance_renders_visibly() {
 /// A tiny 2-tile, 2-batch, 12-bin job in a store whose shards hold 5 bins
 /// (3 shards), created afresh under `name`.
 fn merge_job(name: &str) -> lux_coordinator::store::JobStore {
+    let job = job_in_shards(name, 5);
+    assert_eq!(job.shard_count(), 3);
+    job
+}
+
+/// The job of [`merge_job`] in a store whose shards hold `shard_bins` bins.
+fn job_in_shards(name: &str, shard_bins: u64) -> lux_coordinator::store::JobStore {
     let dir = temp_dir(name);
-    // 16 × 8 pixels × 5 bins × 3 × 8 bytes: one full-frame shard is 5 bins.
-    let store = lux_coordinator::store::Store::with_shard_budget(&dir, 16 * 8 * 5 * 24).expect("store");
+    // 16 × 8 pixels × 3 × 8 bytes per bin of a full-frame shard.
+    let store = lux_coordinator::store::Store::with_shard_budget(&dir, 16 * 8 * shard_bins * 24).expect("store");
     let mut spec = lux_common::job::JobSpec { tile: 8, batch_spp: Some(1), ..Default::default() };
     (spec.settings.width, spec.settings.height, spec.settings.spp, spec.settings.bins) = (16, 8, 2, 12);
     spec.settings.dt_ps = 1000.0;
-    let job = store.create_job(&spec).expect("job");
-    assert_eq!(job.shard_count(), 3);
-    job
+    store.create_job(&spec).expect("job")
+}
+
+/// Finalisation measures every shard before writing any (the frames are
+/// tone-mapped from memory with the movie's exposure): a volume read in
+/// three shards, twice, must give the outputs of one read once, byte for
+/// byte, movie included, at either EXR precision.
+#[test]
+fn outputs_do_not_depend_on_the_shards() {
+    use lux_coordinator::finalize::{ExrPrecision, MovieEncoder, finalize};
+    let (one, three) = (job_in_shards("shards-one", 12), merge_job("shards-three"));
+    assert_eq!(one.shard_count(), 1);
+    for unit in one.units().to_vec() {
+        let hist = lux_common::render::render_unit(&one.job.scene, &one.job.settings, &unit).expect("render");
+        one.merge_traced(unit.index, hist.clone()).expect("merge");
+        three.merge_traced(unit.index, hist).expect("merge");
+    }
+    for precision in [ExrPrecision::Float, ExrPrecision::Half] {
+        let outputs = |job: &lux_coordinator::store::JobStore| {
+            let out = job.dir().join(format!("out-{precision:?}"));
+            let report = finalize(job, &out, precision, MovieEncoder::H264).expect("finalize");
+            assert!(report.video.is_some(), "{:?}", report.movie_error);
+            let names = lux_coordinator::store::list_regular_files(&out);
+            let bytes: Vec<_> = names.iter().map(|f| std::fs::read(out.join(f)).expect("read")).collect();
+            (report, names, bytes)
+        };
+        let ((r1, names1, bytes1), (r3, names3, bytes3)) = (outputs(&one), outputs(&three));
+        // 12 EXRs and 12 frames, steady.exr, steady.png, video.mp4.
+        assert_eq!(names1.len(), 27, "{names1:?}");
+        assert_eq!(names1, names3);
+        for ((name, a), b) in names1.iter().zip(&bytes1).zip(&bytes3) {
+            assert!(a == b, "{precision:?}: {name} differs between 1 and 3 shards");
+        }
+        assert_eq!(r1.exposure.to_bits(), r3.exposure.to_bits());
+        assert_eq!(r1.energy_curve, r3.energy_curve);
+        assert!(r1.energy_curve.iter().any(|&e| e > 0.0), "the movie is black");
+    }
 }
 
 /// `lux render` merges traced histograms without the chunk round trip; the
