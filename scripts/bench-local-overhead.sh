@@ -2,6 +2,7 @@
 # The fixed cost of `lux render`: process wall time minus the time spent in
 # the tracer (render_unit), at 160 × 120 × 64 spp (200 bins, the gilded room).
 # Usage: scripts/bench-local-overhead.sh RUNS LUX [LUX_BEFORE]
+# VIDEO=1 keeps the movie (the default `--movie h264`) instead of --no-video.
 # With two binaries the runs alternate (after, before, after, …) so both see
 # the same machine load. The tracer time comes from the newer binary's
 # summary ("of which N s in the tracer"); the older one prints none, and its
@@ -9,7 +10,8 @@
 # wall time minus the newer runs' median tracer time.
 set -euo pipefail
 runs=${1:-3}; lux=$2; before=${3:-}
-args=(--width 160 --height 120 --spp 64 --no-video)
+args=(--width 160 --height 120 --spp 64)
+[ "${VIDEO:-0}" = 1 ] || args+=(--no-video)
 tmp=$(mktemp -d); trap 'rm -rf "$tmp"' EXIT
 one() { # BIN LABEL
   rm -rf "$tmp/out"
