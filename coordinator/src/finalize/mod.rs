@@ -156,8 +156,8 @@ pub fn finalize(
     let shards = store.shard_count();
     // The exposure needs every bin before the first frame: a measuring pass,
     // keeping the shard when there is only one. A larger volume is read from
-    // the store again rather than held whole (bounded memory) or read back
-    // from its EXR files (ZIP-inflating them cost more than the store's LZ4).
+    // the store again rather than held whole (memory stays at one shard), so
+    // its frames come from the same values as a one-shard volume's.
     let mut kept = None;
     for shard in 0..shards {
         let (first, count) = store.shard_range(shard);
