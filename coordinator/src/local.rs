@@ -1,12 +1,13 @@
 //! The local render: coordinator and worker in one process, through the same store as a cluster (traced units are merged
 //! directly, without the chunk round trip).
 
-use crate::finalize::{ExrPrecision, FinalReport, MovieEncoder};
+use crate::finalize::{ExrPrecision, FinalReport, MergedVolume, MovieEncoder};
 use crate::job::JobSpec;
 use crate::state::{Coordinator, CoordinatorConfig, Registry};
 use crate::store::Store;
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
+use lux_common::chunk::round_as_chunk;
 use lux_common::histogram::TileHistogram;
 use lux_common::job::Unit;
 use lux_common::render::render_unit;
@@ -113,14 +114,28 @@ pub fn render_local(
     // about two tiles. The histogram is merged as is, rounded as its chunk
     // would be: encoding and decoding a ZIP'd EXR per unit was most of this
     // process's fixed cost and changed nothing in the store.
-    std::thread::scope(|scope| -> anyhow::Result<()> {
+    // A fresh one-shard render also keeps its volume in memory, so
+    // finalisation does not read the store back (it is still written, for a
+    // resume).
+    let volume = MergedVolume::for_job(job);
+    let volume = std::thread::scope(|scope| -> anyhow::Result<Option<MergedVolume>> {
         let (sender, receiver) = std::sync::mpsc::sync_channel::<(Unit, TileHistogram)>(1);
-        let ingester = scope.spawn(|| -> anyhow::Result<()> {
-            for (unit, hist) in receiver {
+        let ingester = scope.spawn(|| -> anyhow::Result<Option<MergedVolume>> {
+            let mut volume = volume;
+            for (unit, mut hist) in receiver {
+                // Rounded here as the merge rounds it (again, which changes
+                // nothing), so the copy adds the very values the store adds;
+                // a sum the merge refuses fails the render below.
+                if let Some(v) = &mut volume {
+                    match round_as_chunk(&mut hist) {
+                        Ok(()) => v.add(unit.index, &hist),
+                        Err(_) => volume = None,
+                    }
+                }
                 coordinator.merge_traced(&job.job.id, unit.index, hist)?;
                 bar.inc(1);
             }
-            Ok(())
+            Ok(volume)
         });
         for unit in &missing {
             if options.stop.as_ref().is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed)) {
@@ -147,19 +162,20 @@ pub fn render_local(
     // a finished render) has no upload left to complete it.
     entry.begin_finalizing();
     let (peak_rss, finalize_time) = (std::cell::Cell::new(None), std::cell::Cell::new(0.0));
-    let report = entry.finalize_into(&options.out, options.precision, options.movie, |_, finalize_seconds| {
-        peak_rss.set(peak_rss_bytes());
-        finalize_time.set(finalize_seconds);
-        serde_json::json!({
-            "timings": { "render_seconds": render_seconds, "finalize_seconds": finalize_seconds },
-            "local": {
-                "units_resumed": done_before,
-                "camera_paths_traced_this_run": paths,
-                "estimated_render_seconds": estimate.map(|e| e.seconds),
-            },
-            "peak_rss_bytes": peak_rss.get(),
-        })
-    })?;
+    let report =
+        entry.finalize_into(&options.out, volume, options.precision, options.movie, |_, finalize_seconds| {
+            peak_rss.set(peak_rss_bytes());
+            finalize_time.set(finalize_seconds);
+            serde_json::json!({
+                "timings": { "render_seconds": render_seconds, "finalize_seconds": finalize_seconds },
+                "local": {
+                    "units_resumed": done_before,
+                    "camera_paths_traced_this_run": paths,
+                    "estimated_render_seconds": estimate.map(|e| e.seconds),
+                },
+                "peak_rss_bytes": peak_rss.get(),
+            })
+        })?;
     bar.finish_and_clear();
     let finalize_seconds = finalize_time.get();
     Ok(LocalSummary {

@@ -18,12 +18,14 @@ mod record;
 mod steady;
 pub mod tonemap;
 mod video;
+mod volume;
 
 pub use exr_bins::ExrPrecision;
 pub use png::encode_png;
 pub use preview::preview_png;
 pub use record::write_render_record;
 pub use video::{MovieEncoder, find_ffmpeg};
+pub use volume::MergedVolume;
 
 use crate::store::{Accumulator, JobStore, StoreError};
 use lux_common::emitter_mask::{EmitterMask, emitter_mask};
@@ -127,6 +129,18 @@ pub fn finalize(
     precision: ExrPrecision,
     movie: MovieEncoder,
 ) -> Result<FinalReport, FinalizeError> {
+    finalize_from(store, None, out, precision, movie)
+}
+
+/// [`finalize`], taking the volume from `volume` instead of the store when
+/// it holds all of it (`lux render`'s copy, see [`MergedVolume`]).
+pub fn finalize_from(
+    store: &JobStore,
+    volume: Option<MergedVolume>,
+    out: &Path,
+    precision: ExrPrecision,
+    movie: MovieEncoder,
+) -> Result<FinalReport, FinalizeError> {
     let (done, total) = store.progress();
     if done != total {
         return Err(FinalizeError::Incomplete { id: store.job.id.clone(), done, total });
@@ -159,9 +173,14 @@ pub fn finalize(
     // the store again rather than held whole (memory stays at one shard), so
     // its frames come from the same values as a one-shard volume's.
     let mut kept = None;
+    let mut in_memory = volume.and_then(|v| v.into_planes(store));
+    let from_memory = in_memory.is_some();
     for shard in 0..shards {
         let (first, count) = store.shard_range(shard);
-        let planes = load_shard(store, &frame, shard, count as usize)?;
+        let planes = match in_memory.take() {
+            Some(planes) => planes,
+            None => load_shard(store, &frame, shard, count as usize)?,
+        };
         let measured: Vec<Measured> = planes.par_chunks(frame.plane_len()).map(|p| measure(p, &mask)).collect();
         for (b, m) in measured.into_iter().enumerate() {
             energy[first as usize + b] = m.energy;
@@ -212,6 +231,7 @@ pub fn finalize(
     tracing::debug!(
         job = %store.job.id,
         shards,
+        from_memory,
         measure_seconds,
         exr_seconds = seconds[0],
         steady_seconds = seconds[1],

@@ -244,3 +244,39 @@ fn a_traced_sum_beyond_f32_is_refused_and_changes_nothing() {
         assert!(job.read_accumulator(shard, unit.index as usize % 2).expect("read").is_none());
     }
 }
+
+/// A fresh `lux render` finalises from the volume it kept in memory while
+/// merging; a rerun of the finished render (its store kept) finalises from
+/// the store. Every output but render.json (timings) must be the same bytes:
+/// the copy adds the same rounded values in the same order (4 batches of 2
+/// samples per tile here, so the order matters).
+#[test]
+fn outputs_from_memory_equal_outputs_from_the_store() {
+    let dir = temp_dir("from-memory");
+    let data = dir.join("data");
+    let run = |out: &std::path::Path| {
+        let output = lux()
+            .args(SMALL.iter().filter(|a| **a != "--no-video"))
+            .arg("--data")
+            .arg(&data)
+            .arg("--out")
+            .arg(out)
+            .env("LUX_LOG", "lux_coordinator::finalize=debug")
+            .output()
+            .expect("run lux");
+        assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+        String::from_utf8_lossy(&output.stderr).into_owned()
+    };
+    let (fresh, rerun) = (dir.join("fresh"), dir.join("rerun"));
+    assert!(run(&fresh).contains("from_memory=true"), "the fresh render did not finalise from memory");
+    assert!(run(&rerun).contains("from_memory=false"), "the rerun did not finalise from the store");
+    let names = lux_coordinator::store::list_regular_files(&fresh);
+    assert_eq!(names, lux_coordinator::store::list_regular_files(&rerun));
+    // 60 EXRs, 60 frames, steady.exr, steady.png, video.mp4, render.json.
+    assert_eq!(names.len(), 124, "{names:?}");
+    for name in names.iter().filter(|n| *n != "render.json") {
+        let (a, b) = (std::fs::read(fresh.join(name)).expect("read"), std::fs::read(rerun.join(name)).expect("read"));
+        assert!(a == b, "{name} differs between the render from memory and from the store");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
