@@ -2,10 +2,11 @@
 //!
 //! A BVH over every primitive (spheres, quads, disks and each mesh
 //! triangle) answers both queries; the linear scan it replaced is kept as
-//! the test oracle ([`Aggregate::closest_hit_linear`], [`Aggregate::any_hit_linear`]),
-//! and answers for scenes of at most [`LINEAR_MAX_PRIMITIVES`] primitives,
-//! where it is faster (the gilded room's 8 spheres: 2.2–2.8× the BVH's
-//! closest hits per second on one thread, `scene_bench`).
+//! the test oracle ([`Aggregate::closest_hit_linear`], [`Aggregate::any_hit_linear`]).
+//! Scenes of at most [`LINEAR_MAX_PRIMITIVES`] primitives are scanned
+//! instead, where a scan is faster (the gilded room's 8 spheres: 2.2–2.8×
+//! the BVH's closest hits per second on one thread, `scene_bench`, before
+//! the scan batched its spheres and quads in [`crate::shape_batch`]).
 
 use crate::bvh::{Bvh, PrimitiveRef};
 use crate::mesh::TriangleRay;
