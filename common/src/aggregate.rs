@@ -12,7 +12,7 @@ use crate::bvh::{Bvh, PrimitiveRef};
 use crate::mesh::TriangleRay;
 use crate::ray::Ray;
 use crate::shape::Shape;
-use crate::shape_batch::{QuadBatch, SphereBatch};
+use crate::shape_batch::{QuadBatch, SphereBatch, limit_after};
 use rayon::prelude::*;
 
 /// The nearest primitive along a ray: which object, which of its
@@ -142,13 +142,7 @@ impl Aggregate {
         for &object in &self.others {
             let shape = &self.shapes[object as usize];
             for primitive in 0..shape.primitive_count() as u32 {
-                // Only a strictly nearer hit replaces the best, except that an
-                // equal one wins over a shape of a later object (the oracle's order).
-                let limit = match best {
-                    None => t_max_m,
-                    Some(b) if b.object > object => crate::shape_batch::just_above(b.t_m),
-                    Some(b) => b.t_m,
-                };
+                let limit = limit_after(best.map(|b| (b.object, b.t_m)), object, t_max_m);
                 if let Some(t) = shape.hit_primitive(primitive, ray, &tri, 0.0, limit) {
                     best = Some(PrimitiveHit { object, primitive, t_m: t });
                 }

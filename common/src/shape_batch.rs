@@ -85,12 +85,19 @@ impl Quadratic {
     }
 }
 
-/// The next f64 above a positive distance (`f64::next_up`, newer than this
-/// crate's minimum Rust): a limit that lets a hit at exactly `t_m` through.
+/// The distance limit for `object`'s tests given the best hit so far
+/// (`best_object`, `best_t_m`): a hit replaces the best when it is strictly
+/// nearer, or equally near and of an earlier object (the oracle's order,
+/// which tests objects by index and keeps the first of equal hits).
 #[inline]
-pub(crate) fn just_above(t_m: f64) -> f64 {
-    debug_assert!(t_m > 0.0 && t_m.is_finite());
-    f64::from_bits(t_m.to_bits() + 1)
+pub(crate) fn limit_after(best: Option<(u32, f64)>, object: u32, t_max_m: f64) -> f64 {
+    match best {
+        None => t_max_m,
+        // The next f64 above the distance (`f64::next_up`, newer than this
+        // crate's minimum Rust) lets a hit at exactly that distance through.
+        Some((best_object, t_m)) if best_object > object => f64::from_bits(t_m.to_bits() + 1),
+        Some((_, t_m)) => t_m,
+    }
 }
 
 impl SphereBatch {
@@ -239,11 +246,7 @@ impl QuadBatch {
             let i = mask.trailing_zeros() as usize;
             mask &= mask - 1;
             let (object, quad) = &self.quads[i];
-            let limit = match best {
-                None => t_max_m,
-                Some(b) if b.object > *object => just_above(b.t_m),
-                Some(b) => b.t_m,
-            };
+            let limit = limit_after(best.map(|b| (b.object, b.t_m)), *object, t_max_m);
             if let Some(t) = quad.hit_distance(ray, 0.0, limit) {
                 best = Some(BatchHit { object: *object, t_m: t });
             }
