@@ -119,10 +119,6 @@ impl SphereBatch {
         Some(batch)
     }
 
-    pub fn is_empty(&self) -> bool {
-        self.len == 0
-    }
-
     /// The first pass over every sphere: no square root, no division, no
     /// branch. Returns the figures and a bit per sphere the ray may hit
     /// within t_max (the others are behind it, beyond t_max or missed).
@@ -211,10 +207,6 @@ impl QuadBatch {
             batch.quads.push((object, quad));
         }
         Some(batch)
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.quads.is_empty()
     }
 
     /// The first pass: a bit per quad whose plane the ray crosses ahead of

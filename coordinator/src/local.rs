@@ -7,7 +7,6 @@ use crate::state::{Coordinator, CoordinatorConfig, Registry};
 use crate::store::Store;
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
-use lux_common::chunk::round_as_chunk;
 use lux_common::histogram::TileHistogram;
 use lux_common::job::Unit;
 use lux_common::render::render_unit;
@@ -123,16 +122,12 @@ pub fn render_local(
         let ingester = scope.spawn(|| -> anyhow::Result<Option<MergedVolume>> {
             let mut volume = volume;
             for (unit, mut hist) in receiver {
-                // Rounded here as the merge rounds it (again, which changes
-                // nothing), so the copy adds the very values the store adds;
-                // a sum the merge refuses fails the render below.
+                coordinator.merge_traced(&job.job.id, unit.index, &mut hist)?;
+                // The merge left the histogram rounded as the store added it,
+                // so the copy adds the very same values.
                 if let Some(v) = &mut volume {
-                    match round_as_chunk(&mut hist) {
-                        Ok(()) => v.add(unit.index, &hist),
-                        Err(_) => volume = None,
-                    }
+                    v.add(unit.index, &hist);
                 }
-                coordinator.merge_traced(&job.job.id, unit.index, hist)?;
                 bar.inc(1);
             }
             Ok(volume)

@@ -43,8 +43,8 @@ impl MergedVolume {
         })
     }
 
-    /// Adds unit `unit`'s histogram, already rounded as the store merges it
-    /// (`chunk::round_as_chunk`), just after the store merged it.
+    /// Adds unit `unit`'s histogram, as the store's `merge_traced` left it
+    /// (rounded by `chunk::round_as_chunk`), just after the store merged it.
     pub fn add(&mut self, unit: u32, hist: &TileHistogram) {
         let Some(seen) = self.units.get_mut(unit as usize) else { return };
         if std::mem::replace(seen, true) {

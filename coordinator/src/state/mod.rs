@@ -310,8 +310,9 @@ impl Coordinator {
     }
 
     /// A unit traced in this process (`lux render`), merged as its upload
-    /// would be but without encoding and decoding a chunk. Blocks.
-    pub fn merge_traced(&self, id: &str, unit: u32, hist: TileHistogram) -> Result<Uploaded, OpError> {
+    /// would be but without encoding and decoding a chunk; `hist` is left
+    /// rounded as the store added it. Blocks.
+    pub fn merge_traced(&self, id: &str, unit: u32, hist: &mut TileHistogram) -> Result<Uploaded, OpError> {
         self.merge_with(id, unit, None, |store| store.merge_traced(unit, hist))
     }
 

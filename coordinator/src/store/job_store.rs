@@ -241,7 +241,8 @@ impl JobStore {
     /// round trip: its sums are rounded to f32 as its chunk would carry them
     /// ([`round_as_chunk`]), so the store ends up with the same bytes as
     /// [`JobStore::ingest`] of that chunk. Same bookkeeping, same crash safety.
-    pub fn merge_traced(&self, unit_index: u32, mut hist: TileHistogram) -> Result<Ingest, StoreError> {
+    /// `hist` is left rounded: what the store added.
+    pub fn merge_traced(&self, unit_index: u32, hist: &mut TileHistogram) -> Result<Ingest, StoreError> {
         let unit = self.mergeable_unit(unit_index)?;
         if hist.rect() != unit.tile || hist.bins() != self.job.settings.bins().count() {
             return Err(StoreError::Chunk(ChunkError::Malformed(format!(
@@ -252,8 +253,8 @@ impl JobStore {
                 self.job.settings.bins().count()
             ))));
         }
-        round_as_chunk(&mut hist)?;
-        self.merge(unit, &hist)
+        round_as_chunk(hist)?;
+        self.merge(unit, hist)
     }
 
     fn mergeable_unit(&self, unit_index: u32) -> Result<Unit, StoreError> {

@@ -168,9 +168,9 @@ fn outputs_do_not_depend_on_the_shards() {
     let (one, three) = (job_in_shards("shards-one", 12), merge_job("shards-three"));
     assert_eq!(one.shard_count(), 1);
     for unit in one.units().to_vec() {
-        let hist = lux_common::render::render_unit(&one.job.scene, &one.job.settings, &unit).expect("render");
-        one.merge_traced(unit.index, hist.clone()).expect("merge");
-        three.merge_traced(unit.index, hist).expect("merge");
+        let mut hist = lux_common::render::render_unit(&one.job.scene, &one.job.settings, &unit).expect("render");
+        one.merge_traced(unit.index, &mut hist.clone()).expect("merge");
+        three.merge_traced(unit.index, &mut hist).expect("merge");
     }
     for precision in [ExrPrecision::Float, ExrPrecision::Half] {
         let outputs = |job: &lux_coordinator::store::JobStore| {
@@ -204,14 +204,18 @@ fn a_traced_unit_merges_to_what_its_chunk_would() {
     let (chunked, traced) = (merge_job("merge-chunked"), merge_job("merge-traced"));
     assert_eq!(chunked.units().len(), 4);
     for unit in chunked.units().to_vec() {
-        let hist = lux_common::render::render_unit(&chunked.job.scene, &chunked.job.settings, &unit).expect("render");
+        let mut hist =
+            lux_common::render::render_unit(&chunked.job.scene, &chunked.job.settings, &unit).expect("render");
         let chunk = encode_chunk(&hist, &chunked.chunk_info(&unit), chunked.shard_bins()).expect("encode");
         assert_eq!(chunked.ingest(unit.index, &chunk).expect("ingest"), lux_coordinator::store::Ingest::Merged);
         assert_eq!(
-            traced.merge_traced(unit.index, hist.clone()).expect("merge"),
+            traced.merge_traced(unit.index, &mut hist.clone()).expect("merge"),
             lux_coordinator::store::Ingest::Merged
         );
-        assert_eq!(traced.merge_traced(unit.index, hist).expect("again"), lux_coordinator::store::Ingest::Duplicate);
+        assert_eq!(
+            traced.merge_traced(unit.index, &mut hist).expect("again"),
+            lux_coordinator::store::Ingest::Duplicate
+        );
     }
     assert!(traced.is_complete());
     let mut nonzero = 0;
@@ -237,7 +241,7 @@ fn a_traced_sum_beyond_f32_is_refused_and_changes_nothing() {
     let unit = job.units()[1];
     let mut hist = lux_common::render::render_unit(&job.job.scene, &job.job.settings, &unit).expect("render");
     hist.data_mut()[7] = 1e39;
-    let err = job.merge_traced(unit.index, hist).expect_err("beyond f32");
+    let err = job.merge_traced(unit.index, &mut hist).expect_err("beyond f32");
     assert!(err.to_string().contains("does not fit a 32-bit float"), "{err}");
     assert!(!job.is_done(unit.index));
     for shard in 0..3 {
