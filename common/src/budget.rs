@@ -35,7 +35,9 @@ pub struct JobRequirements {
     /// The largest unit in a worker: its histogram plus the chunk's f32
     /// planes and the encoded chunk (each at most half the histogram).
     pub unit_memory_bytes: u64,
-    /// The accumulators on disk: W × H × bins × 3 × 8 (uncompressed).
+    /// The store on disk: the accumulators, W × H × bins × 3 × 8
+    /// (uncompressed), plus the uploads kept until they are folded in, below
+    /// one dense f32 chunk per tile at rest (W × H × bins × 3 × 4).
     pub store_disk_bytes: u64,
     /// The outputs on disk: a per-bin EXR (f32 or f16 RGB), a PNG frame per
     /// bin and the steady images, uncompressed.
@@ -61,7 +63,7 @@ impl JobRequirements {
             tile_pixels,
             histogram_bytes,
             unit_memory_bytes: Self::unit_memory_for(tile_pixels, bins),
-            store_disk_bytes: voxels.saturating_mul(VOXEL_F64_BYTES),
+            store_disk_bytes: voxels.saturating_mul(VOXEL_F64_BYTES + VOXEL_F32_BYTES),
             output_disk_bytes: voxels
                 .saturating_mul(VOXEL_F32_BYTES + PIXEL_PNG_BYTES)
                 .saturating_add(frame_pixels.saturating_mul(VOXEL_F32_BYTES + PIXEL_PNG_BYTES)),
@@ -120,7 +122,7 @@ mod tests {
         assert_eq!(r.histogram_bytes, 64 * 64 * 1_000_000 * 24);
         assert_eq!(r.histogram_bytes, 98_304_000_000);
         assert_eq!(r.unit_memory_bytes, 2 * r.histogram_bytes);
-        assert_eq!(r.store_disk_bytes, 128 * 128 * 1_000_000 * 24);
+        assert_eq!(r.store_disk_bytes, 128 * 128 * 1_000_000 * 36);
         // 256 MiB / (128 × 128 × 24 B per bin) = 682 bins per shard.
         assert_eq!(r.shard_bins, 682);
         assert_eq!(r.finalize_memory_bytes, 128 * 128 * 682 * 24);
@@ -136,7 +138,7 @@ mod tests {
         let huge = JobRequirements::of(&job(65536, 65536, 200, 64), 256 << 20);
         assert_eq!(huge.shard_bins, 1);
         assert_eq!(huge.finalize_memory_bytes, 65536 * 65536 * 24);
-        assert_eq!(huge.store_disk_bytes, 65536 * 65536 * 200 * 24);
+        assert_eq!(huge.store_disk_bytes, 65536 * 65536 * 200 * 36);
     }
 
     #[test]

@@ -234,15 +234,34 @@ pub fn decode_chunk(bytes: &[u8], expected: &ChunkInfo) -> Result<TileHistogram,
     }
 }
 
-fn decode_unguarded(bytes: &[u8], expected: &ChunkInfo) -> Result<TileHistogram, ChunkError> {
-    let malformed = |e: exr::error::Error| ChunkError::Malformed(e.to_string());
-    // Headers first: nothing is decompressed until they match the expectation.
-    let meta = exr::meta::MetaData::read_from_buffered(Cursor::new(bytes), true).map_err(malformed)?;
+fn malformed(e: exr::error::Error) -> ChunkError {
+    ChunkError::Malformed(e.to_string())
+}
+
+/// One part of a chunk whose headers were checked: its index among the
+/// file's headers and the bins it holds.
+#[derive(Debug, Clone, Copy)]
+struct CheckedPart {
+    layer: usize,
+    first: u32,
+    count: u32,
+}
+
+/// What a chunk's headers say once they match the expectation: parts that
+/// cover the job's bins exactly once, and the dropped count they agree on.
+struct CheckedHeaders {
+    parts: Vec<CheckedPart>,
+    dropped: u64,
+}
+
+/// Checks every header of a chunk against what the receiver expects; nothing
+/// is decompressed before this passes.
+fn check_headers(meta: &exr::meta::MetaData, expected: &ChunkInfo) -> Result<CheckedHeaders, ChunkError> {
     let tile = expected.unit.tile;
     let bins = expected.bins;
-    let mut parts: Vec<(u32, u32)> = Vec::new();
+    let mut parts: Vec<CheckedPart> = Vec::new();
     let mut dropped: Option<u64> = None;
-    for header in meta.headers.iter() {
+    for (layer, header) in meta.headers.iter().enumerate() {
         if header.deep {
             return Err(ChunkError::Unsupported("deep data".into()));
         }
@@ -294,41 +313,56 @@ fn decode_unguarded(bytes: &[u8], expected: &ChunkInfo) -> Result<TileHistogram,
             return Err(ChunkError::ShardCoverage { bins });
         }
         let (first, count) = (first as u32, count as u32);
-        let mut wanted: HashMap<String, ()> = HashMap::with_capacity(count as usize * 3);
-        for k in first..first + count {
-            for c in 0..3 {
-                wanted.insert(channel_name(bins, k, c), ());
-            }
-        }
+        // Each of the part's bins × colours exactly once, nothing else; by
+        // parsing each name, not by formatting every expected one (a
+        // coordinator reading a kept chunk back checks its headers each time).
+        let mut seen = vec![false; count as usize * 3];
         for ch in header.channels.list.iter() {
-            let name = ch.name.to_string();
-            if wanted.remove(&name).is_none() {
-                return Err(ChunkError::UnexpectedChannel(name));
+            let slot = parse_channel(ch.name.as_slice(), bins)
+                .filter(|(k, _)| (first..first + count).contains(k))
+                .map(|(k, c)| (k - first) as usize * 3 + c);
+            if slot.is_none_or(|i| std::mem::replace(&mut seen[i], true)) {
+                return Err(ChunkError::UnexpectedChannel(ch.name.to_string()));
             }
             if ch.sample_type != SampleType::F32 {
-                return Err(ChunkError::ChannelType { channel: name, found: format!("{:?}", ch.sample_type) });
+                let channel = ch.name.to_string();
+                return Err(ChunkError::ChannelType { channel, found: format!("{:?}", ch.sample_type) });
             }
             if ch.sampling != Vec2(1, 1) {
-                return Err(ChunkError::Unsupported(format!("subsampled channel {name}")));
+                return Err(ChunkError::Unsupported(format!("subsampled channel {}", ch.name)));
             }
         }
-        if let Some(missing) = wanted.into_keys().min() {
+        // Names sort by bin, then B < G < R: report the first missing one by name.
+        let missing = seen
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| !**s)
+            .map(|(i, _)| channel_name(bins, first + (i / 3) as u32, i % 3));
+        if let Some(missing) = missing.min() {
             return Err(ChunkError::MissingChannel(missing));
         }
-        parts.push((first, count));
+        parts.push(CheckedPart { layer, first, count });
     }
-    parts.sort_unstable();
+    parts.sort_unstable_by_key(|p| p.first);
     let mut next = 0;
-    for (first, count) in &parts {
-        if *first != next {
+    for part in &parts {
+        if part.first != next {
             return Err(ChunkError::ShardCoverage { bins });
         }
-        next = first + count;
+        next = part.first + part.count;
     }
     if next != bins {
         return Err(ChunkError::ShardCoverage { bins });
     }
-    let dropped = dropped.unwrap_or(0);
+    Ok(CheckedHeaders { parts, dropped: dropped.unwrap_or(0) })
+}
+
+fn decode_unguarded(bytes: &[u8], expected: &ChunkInfo) -> Result<TileHistogram, ChunkError> {
+    // Headers first: nothing is decompressed until they match the expectation.
+    let meta = exr::meta::MetaData::read_from_buffered(Cursor::new(bytes), true).map_err(malformed)?;
+    let tile = expected.unit.tile;
+    let bins = expected.bins;
+    let dropped = check_headers(&meta, expected)?.dropped;
 
     let image = read()
         .no_deep_data()
@@ -354,7 +388,8 @@ fn decode_unguarded(bytes: &[u8], expected: &ChunkInfo) -> Result<TileHistogram,
     for layer in image.layer_data.iter() {
         for channel in layer.channel_data.list.iter() {
             let name = channel.name.to_string();
-            let (k, c) = parse_channel(&name, bins).ok_or_else(|| ChunkError::UnexpectedChannel(name.clone()))?;
+            let (k, c) =
+                parse_channel(name.as_bytes(), bins).ok_or_else(|| ChunkError::UnexpectedChannel(name.clone()))?;
             let FlatSamples::F32(samples) = &channel.sample_data else {
                 return Err(ChunkError::ChannelType { channel: name, found: "non-f32".into() });
             };
@@ -385,12 +420,166 @@ fn decode_unguarded(bytes: &[u8], expected: &ChunkInfo) -> Result<TileHistogram,
     Ok(hist)
 }
 
-fn parse_channel(name: &str, bins: u32) -> Option<(u32, usize)> {
-    let rest = name.strip_prefix('t')?;
-    let (num, colour) = rest.split_once('.')?;
-    let k: u32 = num.parse().ok()?;
-    let c = ["R", "G", "B"].iter().position(|x| *x == colour)?;
-    (k < bins && channel_name(bins, k, c) == name).then_some((k, c))
+/// What [`validate_chunk`] found in a chunk that passed every check.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ChunkSummary {
+    /// Non-finite contributions the worker dropped (the `dropped` field).
+    pub dropped: u64,
+}
+
+/// Checks a chunk as strictly as [`decode_chunk`] (every header, every block,
+/// every value finite and non-negative) without building its histogram: what
+/// a coordinator needs before it keeps the bytes as they came.
+pub fn validate_chunk(bytes: &[u8], expected: &ChunkInfo) -> Result<ChunkSummary, ChunkError> {
+    let dropped = visit_guarded(Cursor::new(bytes), expected, 0..expected.bins, |_, _, _| {})?;
+    Ok(ChunkSummary { dropped })
+}
+
+/// What a chunk's headers say, checked as [`decode_chunk`] checks them,
+/// without reading its pixels: for a chunk that was validated when it was
+/// kept, read back from the start of its file.
+pub fn read_chunk_summary(reader: impl std::io::Read, expected: &ChunkInfo) -> Result<ChunkSummary, ChunkError> {
+    let meta = exr::meta::MetaData::read_from_buffered(reader, true).map_err(malformed)?;
+    Ok(ChunkSummary { dropped: check_headers(&meta, expected)?.dropped })
+}
+
+/// Adds bins `bins` of a chunk into `sums`, laid out as an accumulator
+/// (pixel-major, each pixel's bins of RGB contiguous, `bins.len() × 3` values
+/// per pixel), checking what it reads as [`decode_chunk`] does. Only the parts
+/// holding those bins are read (seeking past the rest) and decompressed. Returns the chunk's dropped count. On
+/// an error `sums` may hold part of the chunk: callers discard it.
+pub fn add_chunk_bins(
+    chunk: impl std::io::Read + std::io::Seek,
+    expected: &ChunkInfo,
+    bins: std::ops::Range<u32>,
+    sums: &mut [f64],
+) -> Result<u64, ChunkError> {
+    let stride = bins.len() * 3;
+    if bins.is_empty() || bins.end > expected.bins || sums.len() != expected.unit.tile.pixel_count() * stride {
+        return Err(ChunkError::Malformed(format!(
+            "bins {bins:?} into {} sums do not fit a {}-bin chunk of {} pixels",
+            sums.len(),
+            expected.bins,
+            expected.unit.tile.pixel_count()
+        )));
+    }
+    visit_guarded(chunk, expected, bins, |px, offset, v| sums[px * stride + offset] += v as f64)
+}
+
+fn visit_guarded(
+    chunk: impl std::io::Read + std::io::Seek,
+    expected: &ChunkInfo,
+    bins: std::ops::Range<u32>,
+    put: impl FnMut(usize, usize, f32),
+) -> Result<u64, ChunkError> {
+    // As in decode_chunk: a panic in the decoder must not take the caller down.
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| visit_values(chunk, expected, bins, put))) {
+        Ok(result) => result,
+        Err(_) => Err(ChunkError::Malformed("the EXR decoder failed on this input".into())),
+    }
+}
+
+/// Decompresses, block by block, the parts of a chunk that hold any of
+/// `bins`, checks every value of them, and hands each value of a bin in
+/// `bins` to `put(tile pixel, offset in the pixel's record, value)`, the
+/// offset being `(bin − bins.start) × 3 + colour`. Every block of a part
+/// read must be there exactly once. Returns the chunk's dropped count.
+fn visit_values(
+    chunk: impl std::io::Read + std::io::Seek,
+    expected: &ChunkInfo,
+    bins: std::ops::Range<u32>,
+    mut put: impl FnMut(usize, usize, f32),
+) -> Result<u64, ChunkError> {
+    use exr::block::reader::ChunksReader;
+    let reader = exr::block::read(chunk, true).map_err(malformed)?;
+    let checked = check_headers(reader.meta_data(), expected)?;
+    let tile = expected.unit.tile;
+    let (width, height) = (tile.width as usize, tile.height as usize);
+    // Per header, for the parts read: each channel's name and, for a bin
+    // in `bins`, its offset in a pixel's record (in the header's order).
+    type Channels = Vec<(String, Option<usize>)>;
+    let mut layouts: Vec<Option<Channels>> = vec![None; reader.meta_data().headers.len()];
+    for part in &checked.parts {
+        if part.first + part.count <= bins.start || part.first >= bins.end {
+            continue;
+        }
+        let mut channels = Vec::new();
+        for ch in reader.meta_data().headers[part.layer].channels.list.iter() {
+            let name = ch.name.to_string();
+            let (k, c) = parse_channel(name.as_bytes(), expected.bins)
+                .ok_or_else(|| ChunkError::UnexpectedChannel(name.clone()))?;
+            channels.push((name, bins.contains(&k).then(|| (k - bins.start) as usize * 3 + c)));
+        }
+        layouts[part.layer] = Some(channels);
+    }
+    let wanted = |layer: usize| layouts.get(layer).is_some_and(Option::is_some);
+    let mut covered: Vec<(std::collections::HashSet<(usize, usize)>, usize)> =
+        vec![(Default::default(), 0); layouts.len()];
+    let chunks = reader.filter_chunks(true, |_, _, block| wanted(block.layer)).map_err(malformed)?;
+    for block in chunks.sequential_decompressor(true) {
+        let block = block.map_err(malformed)?;
+        let index = block.index;
+        let Some(Some(channels)) = layouts.get(index.layer) else {
+            return Err(ChunkError::Malformed(format!("a block of part {} that was not asked for", index.layer)));
+        };
+        let (x0, y0) = (index.pixel_position.x(), index.pixel_position.y());
+        let (w, h) = (index.pixel_size.x(), index.pixel_size.y());
+        let (seen, area) = &mut covered[index.layer];
+        if x0 + w > width || y0 + h > height || block.data.len() != h * channels.len() * w * 4 || !seen.insert((x0, y0))
+        {
+            return Err(ChunkError::Malformed(format!("part {}: block at ({x0}, {y0}) is out of place", index.layer)));
+        }
+        *area += w * h;
+        // Each line of the block holds each channel's w samples in turn.
+        let mut rows = block.data.chunks_exact(w * 4);
+        for y in y0..y0 + h {
+            for (name, offset) in channels {
+                let row = rows.next().expect("the block's length was checked");
+                for (i, b) in row.chunks_exact(4).enumerate() {
+                    let v = f32::from_ne_bytes(b.try_into().expect("4 bytes"));
+                    if !v.is_finite() || v < 0.0 {
+                        let (x, y, channel) = ((x0 + i) as u32, y as u32, name.clone());
+                        return Err(if v.is_finite() {
+                            ChunkError::Negative { channel, x, y, value: v }
+                        } else {
+                            ChunkError::NonFinite { channel, x, y }
+                        });
+                    }
+                    if let Some(offset) = offset {
+                        put(y * width + x0 + i, *offset, v);
+                    }
+                }
+            }
+        }
+    }
+    for (layer, (_, area)) in covered.iter().enumerate() {
+        if wanted(layer) && *area != width * height {
+            return Err(ChunkError::Malformed(format!(
+                "part {layer}: its blocks cover {area} of {} pixels",
+                width * height
+            )));
+        }
+    }
+    Ok(checked.dropped)
+}
+
+/// The bin and colour of a channel named as [`channel_name`] names it (the
+/// bin zero-padded to exactly its width), or `None`.
+fn parse_channel(name: &[u8], bins: u32) -> Option<(u32, usize)> {
+    let rest = name.strip_prefix(b"t")?;
+    let dot = rest.iter().position(|&b| b == b'.')?;
+    let (digits, colour) = (&rest[..dot], &rest[dot + 1..]);
+    if digits.len() != bin_digits(bins) || !digits.iter().all(u8::is_ascii_digit) {
+        return None;
+    }
+    let k = digits.iter().try_fold(0u32, |k, &d| k.checked_mul(10)?.checked_add(u32::from(d - b'0')))?;
+    let c = match colour {
+        b"R" => 0,
+        b"G" => 1,
+        b"B" => 2,
+        _ => return None,
+    };
+    (k < bins).then_some((k, c))
 }
 
 /// The `key=value` entries of a part's lux.chunk attribute; every key known, none twice.

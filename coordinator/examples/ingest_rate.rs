@@ -1,11 +1,13 @@
-//! How fast one coordinator validates and reduces chunks: the work behind
-//! `PUT /v1/jobs/{id}/units/{unit}` (decode, check, merge into every shard's
-//! accumulator, atomic writes), without the HTTP transfer.
+//! How fast one coordinator validates and stores chunks: the work behind
+//! `PUT /v1/jobs/{id}/units/{unit}` (check every value, keep the chunk with
+//! an fsync'd atomic write, fold a tile's kept chunks into its accumulators
+//! when they reach the tile's dense f32 size), without the HTTP transfer.
 //!
 //! `cargo run --release -p lux-coordinator --example ingest_rate -- [WIDTH HEIGHT BINS BATCHES THREADS]`
 //! (default 640 480 200 4 2). Chunks are traced first (not timed) at 1 spp
 //! per unit, then ingested by THREADS threads, each taking whole tiles. Prints units/s and
-//! the ingest threads' CPU time per unit.
+//! the ingest threads' CPU time per unit, then the time to read every
+//! shard of every tile back as finalisation does (one thread).
 
 use lux_common::chunk::encode_chunk;
 use lux_common::render::render_unit;
@@ -69,6 +71,20 @@ fn main() {
     println!(
         "ingest CPU (user + sys of the ingest threads): {cpu:.2} s, {:.1} ms per unit",
         cpu * 1e3 / chunks.len() as f64
+    );
+    // What finalisation reads back: every shard of every tile, as the sums of all merged units.
+    let started = Instant::now();
+    let cpu0 = thread_cpu_seconds();
+    for shard in 0..job.shard_count() {
+        for tile in 0..tiles {
+            job.read_accumulator(shard, tile).expect("read").expect("every tile was merged");
+        }
+    }
+    println!(
+        "read back every shard × tile ({} × {tiles}) in {:.2} s, {:.2} s CPU, on one thread",
+        job.shard_count(),
+        started.elapsed().as_secs_f64(),
+        thread_cpu_seconds() - cpu0
     );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -4,6 +4,7 @@
 //! ```text
 //! cargo build --release -p lux-coordinator --bin lux --example load
 //! target/release/examples/load [--workers 200] [--seconds 60] [--max-leases 20000] [--lux target/release/lux]
+//! target/release/examples/load --workers 100 --frame 1920x1080x200 --trace-ms 850 [--spp 256] [--chunk-spp 4]
 //! ```
 //!
 //! It starts a coordinator on a fresh data directory, submits one job of
@@ -15,12 +16,23 @@
 //! per second, p50/p99 latency per request kind, the coordinator's RSS at
 //! start, middle and end (and the peak of samples every 250 ms), and checks
 //! that every upload answered "merged" is counted by the coordinator.
+//!
+//! With `--frame WxHxBINS --trace-ms T [--spp S] [--chunk-spp C]` it instead
+//! submits a real movie (64-pixel tiles, S spp, default 256, `batch_spp` left
+//! to its default) and asks whether one coordinator keeps the workers busy:
+//! each unit's chunk is traced first at C spp (default 4; the values are
+//! sums, only their size and noise differ from S spp) and labelled as the
+//! unit, and each simulated worker sleeps T ms between its lease and its
+//! upload, as a 2-core worker would spend tracing the unit. It prints the
+//! busy fraction: the workers' simulated tracing time over workers × wall
+//! time. The simulated workers share this machine with the coordinator.
 
 use lux_api::wire::{LeaseGrant, LeaseRequest, UploadReply, UploadStatus};
 use lux_api::{Answer, Client, error_text};
 use lux_common::chunk::{ChunkInfo, encode_chunk};
 use lux_common::histogram::TileHistogram;
 use lux_common::job::JobSpec;
+use lux_common::render::render_unit;
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -108,12 +120,31 @@ fn main() -> anyhow::Result<()> {
         std::thread::sleep(Duration::from_millis(50));
     }
 
-    let mut spec = JobSpec { tile: 8, batch_spp: Some(1), ..Default::default() };
-    spec.settings.width = 256;
-    spec.settings.height = 256;
-    spec.settings.spp = 64;
-    spec.settings.bins = 4;
-    spec.settings.dt_ps = 1000.0;
+    let frame = flag("--frame")
+        .map(|f| -> anyhow::Result<[u32; 3]> {
+            let n: Vec<u32> = f.split('x').map(str::parse).collect::<Result<_, _>>()?;
+            n.try_into().map_err(|_| anyhow::anyhow!("--frame is WIDTHxHEIGHTxBINS, not {f}"))
+        })
+        .transpose()?;
+    let trace = Duration::from_secs_f64(flag("--trace-ms").map_or(Ok(0.0), |v| v.parse::<f64>())? / 1e3);
+    let chunk_spp: u64 = flag("--chunk-spp").map_or(Ok(4), |v| v.parse())?;
+    let spec = match frame {
+        None => {
+            let mut spec = JobSpec { tile: 8, batch_spp: Some(1), ..Default::default() };
+            spec.settings.width = 256;
+            spec.settings.height = 256;
+            spec.settings.spp = 64;
+            spec.settings.bins = 4;
+            spec.settings.dt_ps = 1000.0;
+            spec
+        }
+        Some([width, height, bins]) => {
+            let mut spec = JobSpec::default();
+            (spec.settings.width, spec.settings.height, spec.settings.bins) = (width, height, bins);
+            spec.settings.spp = flag("--spp").map_or(Ok(256), |v| v.parse())?;
+            spec
+        }
+    };
     let answer = client.post_json("/v1/jobs", &spec)?;
     anyhow::ensure!(answer.status == 201, "submit: {}", error_text(&answer));
     let job: serde_json::Value = serde_json::from_slice(&answer.body)?;
@@ -121,16 +152,35 @@ fn main() -> anyhow::Result<()> {
     let valid = spec.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
     let units = valid.units();
     let precomputed = (max_leases as usize + workers).min(units.len());
-    eprintln!("job {job_id}: {} units; precomputing {precomputed} zero chunks…", units.len());
-    let chunks: Arc<Vec<Vec<u8>>> = Arc::new(
+    // The parts a real worker's chunk has (its lease says so): the store's shards at the default budget.
+    let shard_bins =
+        lux_common::budget::JobRequirements::of(&valid, lux_coordinator::store::DEFAULT_SHARD_BUDGET_BYTES).shard_bins;
+    let chunks: Arc<Vec<Vec<u8>>> = Arc::new(if frame.is_none() {
+        eprintln!("job {job_id}: {} units; precomputing {precomputed} zero chunks…", units.len());
         units[..precomputed]
             .iter()
             .map(|u| {
                 let info = ChunkInfo { job_id: job_id.clone(), unit: *u, frame_width: 256, frame_height: 256, bins: 4 };
                 encode_chunk(&TileHistogram::new(u.tile, 4), &info, 4).expect("encode")
             })
-            .collect(),
-    );
+            .collect()
+    } else {
+        eprintln!(
+            "job {job_id}: {} units of {} spp; tracing {precomputed} chunks at {chunk_spp} spp…",
+            units.len(),
+            valid.plan.batch_spp
+        );
+        units[..precomputed]
+            .iter()
+            .map(|u| {
+                let mut short = *u;
+                short.samples.count = chunk_spp.min(u.samples.count);
+                let hist = render_unit(&valid.scene, &valid.settings, &short).expect("render");
+                encode_chunk(&hist, &ChunkInfo::for_unit(&job_id, *u, &valid.settings), shard_bins).expect("encode")
+            })
+            .collect()
+    });
+    let chunk_mb = chunks.iter().map(Vec::len).sum::<usize>() as f64 / 1e6 / chunks.len().max(1) as f64;
     let rss_start = rss_kib(pid);
 
     let stop = Arc::new(AtomicBool::new(false));
@@ -147,6 +197,7 @@ fn main() -> anyhow::Result<()> {
                 let client = Client::new(&base, None);
                 let name = format!("load-{w}");
                 let mut lat = Latencies::default();
+                let mut busy = Duration::ZERO;
                 while !stop.load(Ordering::Relaxed) && Instant::now() < deadline {
                     if granted.load(Ordering::Relaxed) >= max_leases {
                         break;
@@ -170,6 +221,8 @@ fn main() -> anyhow::Result<()> {
                     if !matches!(hb, Ok(ref a) if a.status == 200) {
                         note_error(&errors, t0, "heartbeat", &hb);
                     }
+                    std::thread::sleep(trace);
+                    busy += trace;
                     let Some(chunk) = chunks.get(grant.unit.index as usize) else {
                         errors
                             .lock()
@@ -195,7 +248,7 @@ fn main() -> anyhow::Result<()> {
                         other => note_error(&errors, t0, "upload", &other),
                     }
                 }
-                lat
+                (lat, busy)
             })
         })
         .collect::<Result<_, _>>()?;
@@ -209,8 +262,10 @@ fn main() -> anyhow::Result<()> {
     }
     stop.store(true, Ordering::Relaxed);
     let mut all = Latencies::default();
+    let mut busy = Duration::ZERO;
     for t in threads {
-        let l = t.join().expect("worker thread");
+        let (l, b) = t.join().expect("worker thread");
+        busy += b;
         all.lease.extend(l.lease);
         all.heartbeat.extend(l.heartbeat);
         all.upload.extend(l.upload);
@@ -247,6 +302,29 @@ fn main() -> anyhow::Result<()> {
         rss_peak as f64 / 1024.0
     );
     println!("coordinator threads: at most {max_threads} (tokio workers + blocking ingest threads, capped at 512)");
+    if frame.is_some() {
+        println!(
+            "chunks of {chunk_mb:.2} MB; simulated tracing {:.0} ms per unit; busy fraction {:.1} % \
+             ({:.1} of {workers} workers' time); {:.1} units/s merged, {:.0} MB/s of chunks",
+            trace.as_secs_f64() * 1e3,
+            busy.as_secs_f64() / (workers as f64 * secs) * 100.0,
+            busy.as_secs_f64() / secs,
+            merged.load(Ordering::Relaxed) as f64 / secs,
+            merged.load(Ordering::Relaxed) as f64 * chunk_mb / secs
+        );
+    }
+    if frame.is_some() && status["units_done"] == status["units_total"] {
+        // Finalisation reads the store back: part of what the store's format costs.
+        let t = Instant::now();
+        let mut phase = status["phase"].clone();
+        while phase != "done" && phase != "failed" && t.elapsed() < Duration::from_secs(900) {
+            std::thread::sleep(Duration::from_millis(100));
+            phase =
+                serde_json::from_slice::<serde_json::Value>(&client.get(&format!("/v1/jobs/{job_id}"))?.body)?["phase"]
+                    .clone();
+        }
+        println!("finalisation: phase {phase} {:.1} s after the last upload", t.elapsed().as_secs_f64());
+    }
     let done = status["units_done"].as_u64().unwrap_or(0);
     println!("uploads answered merged: {}; coordinator units_done: {done}", merged.load(Ordering::Relaxed));
     anyhow::ensure!(done == merged.load(Ordering::Relaxed), "the coordinator lost or double-counted uploads");

@@ -2,7 +2,8 @@
 
 use exr::prelude::*;
 use lux_common::chunk::{
-    CHUNK_ATTRIBUTE, ChunkError, ChunkImage, ChunkInfo, chunk_image, decode_chunk, encode_chunk, write_chunk_image,
+    CHUNK_ATTRIBUTE, ChunkError, ChunkImage, ChunkInfo, ChunkSummary, add_chunk_bins, chunk_image, decode_chunk,
+    encode_chunk, validate_chunk, write_chunk_image,
 };
 use lux_common::histogram::TileHistogram;
 use lux_common::job::{SampleRange, TileRect, Unit};
@@ -30,8 +31,24 @@ fn histogram() -> TileHistogram {
     h
 }
 
+/// The decoder's error; the coordinator's checks without a histogram
+/// ([`validate_chunk`], and [`add_chunk_bins`] for every bin) must refuse
+/// the same bytes with the same error (a `Malformed` one may word itself
+/// differently: the two read the file through different exr calls).
 fn decode_err(bytes: &[u8]) -> ChunkError {
-    decode_chunk(bytes, &info()).expect_err("must be rejected")
+    let err = decode_chunk(bytes, &info()).expect_err("must be rejected");
+    let mut sums = vec![0.0; TILE.pixel_count() * BINS as usize * 3];
+    for other in [
+        validate_chunk(bytes, &info()).expect_err("validate_chunk must reject it too"),
+        add_chunk_bins(std::io::Cursor::new(bytes), &info(), 0..BINS, &mut sums)
+            .expect_err("add_chunk_bins must reject it too"),
+    ] {
+        match (&err, &other) {
+            (ChunkError::Malformed(_), ChunkError::Malformed(_)) => {}
+            _ => assert_eq!(other, err),
+        }
+    }
+    err
 }
 
 /// Builds the encoder's image, lets `change` alter it, and writes it.
@@ -57,6 +74,65 @@ fn round_trip_is_exact() {
         let decoded = decode_chunk(&bytes, &info()).expect("decode");
         assert_eq!(decoded, histogram(), "shard size {shard_bins}");
     }
+}
+
+/// What the coordinator keeps and reads back: any range of bins, within
+/// one part or across parts, adds exactly the decoded histogram's values
+/// (f32 to f64 is exact, and each sum starts from the same value).
+#[test]
+fn bins_added_from_the_chunk_equal_the_decoded_histogram() {
+    let hist = histogram();
+    for shard_bins in [BINS, 7, 1] {
+        let bytes = encode_chunk(&hist, &info(), shard_bins).expect("encode");
+        assert_eq!(validate_chunk(&bytes, &info()), Ok(ChunkSummary { dropped: 3 }));
+        for (first, count) in [(0, BINS), (0, 7), (7, 7), (5, 11), (29, 1), (13, 17)] {
+            let stride = count as usize * 3;
+            let mut sums: Vec<f64> = (0..TILE.pixel_count() * stride).map(|i| i as f64 * 0.5).collect();
+            let start = sums.clone();
+            let dropped =
+                add_chunk_bins(std::io::Cursor::new(&bytes), &info(), first..first + count, &mut sums).expect("add");
+            assert_eq!(dropped, 3);
+            for (px, record) in hist.data().chunks_exact(hist.pixel_stride()).enumerate() {
+                for j in 0..stride {
+                    let want = start[px * stride + j] + record[first as usize * 3 + j];
+                    assert_eq!(sums[px * stride + j], want, "shards of {shard_bins}, bins {first}+{count}, pixel {px}");
+                }
+            }
+        }
+        let mut wrong = vec![0.0; 5];
+        assert!(matches!(
+            add_chunk_bins(std::io::Cursor::new(&bytes), &info(), 0..2, &mut wrong),
+            Err(ChunkError::Malformed(_))
+        ));
+        assert!(matches!(
+            add_chunk_bins(std::io::Cursor::new(&bytes), &info(), 30..31, &mut wrong),
+            Err(ChunkError::Malformed(_))
+        ));
+    }
+}
+
+/// Corrupt bytes anywhere in a chunk: the checks without a histogram accept
+/// exactly what the decoder accepts (fixed seed; flips in the compressed
+/// data are caught by zlib's checksum or the value checks, or are harmless).
+#[test]
+fn validation_accepts_what_the_decoder_accepts_under_byte_flips() {
+    let bytes = encode_chunk(&histogram(), &info(), 7).expect("encode");
+    let mut state = 0x9e37_79b9_7f4a_7c15u64;
+    let (mut disagreements, mut rejected) = (Vec::new(), 0);
+    for _ in 0..400 {
+        state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        let at = (state >> 33) as usize % bytes.len();
+        let mut bad = bytes.clone();
+        bad[at] ^= 1 << ((state >> 29) & 7);
+        let decoded = decode_chunk(&bad, &info());
+        let validated = validate_chunk(&bad, &info());
+        rejected += decoded.is_err() as usize;
+        if decoded.is_ok() != validated.is_ok() {
+            disagreements.push((at, decoded.err(), validated.err()));
+        }
+    }
+    assert!(disagreements.is_empty(), "{disagreements:?}");
+    assert!(rejected > 40, "only {rejected} of 400 flips were refused: the flips miss the file");
 }
 
 #[test]

@@ -249,8 +249,8 @@ fn load_shard(store: &JobStore, frame: &Frame, shard: usize, count: usize) -> Re
     // planes[bin][y][x][c]
     let mut planes = vec![0.0f64; count * frame.plane_len()];
     let tiles = store.job.tile_count() as usize;
-    // A few tiles at a time on all cores: each read (file, CRC, LZ4) on
-    // its own, then scattered bin by bin (each bin's plane is one task's),
+    // A few tiles at a time on all cores: each read (the accumulator file,
+    // and this shard's parts of the tile's kept uploads) on its own, then scattered bin by bin (each bin's plane is one task's),
     // so memory stays at the shard and a few tiles.
     let batch = 2 * rayon::current_num_threads().max(1);
     for start in (0..tiles).step_by(batch) {

@@ -61,7 +61,7 @@ pub fn admit(
     if let Some(free) = free_space(data_dir) {
         if needs.store_disk_bytes > free {
             problems.push(format!(
-                "the store needs up to {} of disk for its accumulators (and the outputs up to {} more), but the data \
+                "the store needs up to {} of disk for its accumulators and kept uploads (and the outputs up to {} more), but the data \
                  disk at {} has {} free: use fewer pixels or bins, or free space",
                 human_bytes(needs.store_disk_bytes),
                 human_bytes(needs.output_disk_bytes),
@@ -116,7 +116,10 @@ mod tests {
         (spec.settings.width, spec.settings.height) = (65536, 65536);
         let e = admit(&spec, &LIMITS, Path::new("/"), &NoAssets).expect_err("refused");
         assert!(
-            e.contains("the store needs up to 18.8 TiB of disk for its accumulators (and the outputs up to 11.8 TiB"),
+            e.contains(
+                "the store needs up to 28.1 TiB of disk for its accumulators and kept uploads (and the outputs up to \
+                 11.8 TiB"
+            ),
             "{e}"
         );
         assert!(e.contains("finalisation needs 96.0 GiB"), "{e}");

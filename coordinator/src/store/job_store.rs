@@ -1,10 +1,15 @@
-//! One job's durable state: its record, its accumulators, which units they hold, and merging a chunk into them.
+//! One job's durable state: its record, its accumulators and kept uploads, which units they hold, and merging a unit into them.
+//!
+//! An upload is checked, then kept as it came (one fsync'd file) and its
+//! unit counts as merged; once a tile's kept uploads reach the tile's dense
+//! f32 size they are folded into its accumulators. Readers see accumulator
+//! plus kept uploads, so folding changes no value anyone reads.
 
 use super::accumulator::{Accumulator, AccumulatorHeader};
 use super::files::{atomic_write, io, replace_file};
 use super::{JobRecord, StoreError};
 use crate::job::Job;
-use lux_common::chunk::{ChunkError, ChunkInfo, decode_chunk, round_as_chunk};
+use lux_common::chunk::{ChunkError, ChunkInfo, add_chunk_bins, read_chunk_summary, round_as_chunk, validate_chunk};
 use lux_common::histogram::TileHistogram;
 use lux_common::job::Unit;
 use std::fs;
@@ -18,6 +23,14 @@ pub enum Ingest {
     Merged,
     /// The unit was already merged; nothing changed.
     Duplicate,
+}
+
+/// An upload kept as it came, not yet folded into its tile's accumulators.
+#[derive(Debug, Clone)]
+struct KeptChunk {
+    unit: u32,
+    path: PathBuf,
+    bytes: u64,
 }
 
 /// One job's durable state and its progress, rebuilt from disk on open.
@@ -126,6 +139,20 @@ impl JobStore {
                 }
             }
         }
+        // A kept upload holds its unit for every shard.
+        let units_dir = self.dir.join("units");
+        let tile_dirs = match fs::read_dir(&units_dir) {
+            Ok(entries) => entries.collect::<Result<Vec<_>, _>>().map_err(io(&units_dir))?,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Vec::new(),
+            Err(source) => return Err(StoreError::Io { path: units_dir, source }),
+        };
+        for entry in tile_dirs {
+            let tile = entry.file_name().to_str().and_then(|n| n.strip_prefix('t')?.parse::<usize>().ok());
+            let Some(tile) = tile.filter(|&t| t < tiles) else { continue };
+            for kept in self.kept_chunks(tile)? {
+                count[kept.unit as usize] = shards as u32;
+            }
+        }
         *self.done.lock().expect("lock") = Done::new(count.into_iter().map(|c| c as usize == shards).collect());
         Ok(())
     }
@@ -172,6 +199,48 @@ impl JobStore {
 
     fn accumulator_path(&self, shard: usize, tile: usize) -> PathBuf {
         self.shard_dir(shard).join(format!("t{tile:06}.acc"))
+    }
+
+    fn kept_dir(&self, tile: usize) -> PathBuf {
+        self.dir.join("units").join(format!("t{tile:06}"))
+    }
+
+    fn kept_path(&self, tile: usize, unit: u32) -> PathBuf {
+        self.kept_dir(tile).join(format!("u{unit:08}.exr"))
+    }
+
+    /// The uploads kept for `tile`, ascending by unit (names that are not
+    /// one of this tile's units, temporary files among them, are skipped).
+    fn kept_chunks(&self, tile: usize) -> Result<Vec<KeptChunk>, StoreError> {
+        let dir = self.kept_dir(tile);
+        let entries = match fs::read_dir(&dir) {
+            Ok(entries) => entries,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+            Err(source) => return Err(StoreError::Io { path: dir, source }),
+        };
+        let tiles = self.job.tile_count() as usize;
+        let mut kept = Vec::new();
+        for entry in entries {
+            let entry = entry.map_err(io(&dir))?;
+            let name = entry.file_name();
+            let unit = name.to_str().and_then(|n| n.strip_prefix('u')?.strip_suffix(".exr")?.parse::<u32>().ok());
+            let Some(unit) = unit.filter(|&u| (u as usize) < self.units.len() && u as usize % tiles == tile) else {
+                continue;
+            };
+            let bytes = entry.metadata().map_err(io(&entry.path()))?.len();
+            kept.push(KeptChunk { unit, path: entry.path(), bytes });
+        }
+        kept.sort_unstable_by_key(|k| k.unit);
+        Ok(kept)
+    }
+
+    /// A tile's kept uploads are folded into its accumulators once their
+    /// bytes reach this: the tile's dense f32 size, what one incompressible
+    /// chunk of it weighs. So the kept files of a tile stay below that at
+    /// rest (the store's disk bound, `budget.rs`), and a job of one batch
+    /// (the default) keeps each unit as it came until it is finalised.
+    fn fold_threshold_bytes(&self, tile: usize) -> u64 {
+        self.units[tile].tile.pixel_count() as u64 * self.job.settings.bins().count() as u64 * 12
     }
 
     /// (units done, units in the plan).
@@ -229,12 +298,97 @@ impl JobStore {
 
     /// Validates a chunk for unit `unit_index` and merges it into every
     /// shard that does not hold it yet. Bad chunks change nothing.
+    /// The chunk is kept as it came and folded later (see the module note).
     pub fn ingest(&self, unit_index: u32, bytes: &[u8]) -> Result<Ingest, StoreError> {
         let unit = self.mergeable_unit(unit_index)?;
         // Validate before anything else, duplicates included: a bad body is
         // an error even for a unit that is already merged.
-        let decoded = decode_chunk(bytes, &self.chunk_info(&unit))?;
-        self.merge(unit, &decoded)
+        validate_chunk(bytes, &self.chunk_info(&unit))?;
+        if self.is_done(unit_index) {
+            return Ok(Ingest::Duplicate);
+        }
+        let tile = unit_index as usize % self.job.tile_count() as usize;
+        let _guard = self.tile_locks[tile].lock().expect("lock");
+        if self.deleted.load(std::sync::atomic::Ordering::SeqCst) {
+            return Err(StoreError::UnknownJob(self.job.id.clone()));
+        }
+        if self.is_done(unit_index) {
+            return Ok(Ingest::Duplicate); // the same unit's other upload won the lock
+        }
+        replace_file(&self.kept_path(tile, unit_index), bytes)?;
+        self.done.lock().expect("lock").set(unit_index as usize);
+        let kept = self.kept_chunks(tile)?;
+        if kept.iter().map(|k| k.bytes).sum::<u64>() >= self.fold_threshold_bytes(tile) {
+            // The unit is kept either way: a fold that fails (a full disk)
+            // leaves the kept files, and the tile's next upload tries again.
+            if let Err(e) = self.fold(tile, &kept) {
+                tracing::warn!(job = %self.job.id, tile, error = %e, "folding kept uploads into the accumulators failed");
+            }
+        }
+        Ok(Ingest::Merged)
+    }
+
+    /// Adds a tile's kept uploads into its accumulators, shard by shard, then
+    /// removes them; the caller holds the tile's lock. A crash in between
+    /// leaves a unit both in an accumulator and kept: readers and the next
+    /// fold go by the accumulator's unit list, so it counts once.
+    fn fold(&self, tile: usize, kept: &[KeptChunk]) -> Result<(), StoreError> {
+        for shard in 0..self.shard_count() {
+            let stored = self.stored_accumulator(shard, tile)?;
+            let before = stored.as_ref().map(|a| a.header.units.len());
+            if let Some(acc) = self.with_kept(shard, tile, stored, kept)? {
+                if Some(acc.header.units.len()) != before {
+                    replace_file(&self.accumulator_path(shard, tile), &acc.encode())?;
+                }
+            }
+        }
+        for k in kept {
+            match fs::remove_file(&k.path) {
+                Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                    return Err(StoreError::Io { path: k.path.clone(), source: e });
+                }
+                _ => {}
+            }
+        }
+        Ok(())
+    }
+
+    /// `stored` (the accumulator file of (shard, tile), if any) plus the kept
+    /// uploads it does not list, in unit order; `None` if neither exists.
+    fn with_kept(
+        &self,
+        shard: usize,
+        tile: usize,
+        stored: Option<Accumulator>,
+        kept: &[KeptChunk],
+    ) -> Result<Option<Accumulator>, StoreError> {
+        let (first, count) = self.shard_range(shard);
+        let mut acc = match stored {
+            Some(acc) => acc,
+            None if kept.is_empty() => return Ok(None),
+            None => Accumulator::empty(AccumulatorHeader {
+                job: self.job.id.clone(),
+                tile: self.units[tile].tile,
+                first_bin: first,
+                bin_count: count,
+                units: Vec::new(),
+                dropped: 0,
+            }),
+        };
+        for kept in kept {
+            let Err(position) = acc.header.units.binary_search(&kept.unit) else { continue };
+            let info = self.chunk_info(&self.units[kept.unit as usize]);
+            // Read through a seeking reader: only the parts of this shard's
+            // bins are read, not the other shards' (a 1920 × 1080 job has 40).
+            let file = fs::File::open(&kept.path).map_err(io(&kept.path))?;
+            let dropped = add_chunk_bins(std::io::BufReader::new(file), &info, first..first + count, &mut acc.sums)
+                .map_err(|source| StoreError::KeptChunk { path: kept.path.clone(), source })?;
+            acc.header.units.insert(position, kept.unit);
+            if shard == 0 {
+                acc.header.dropped += dropped;
+            }
+        }
+        Ok(Some(acc))
     }
 
     /// Merges a unit traced in this process (`lux render`) without the chunk
@@ -270,7 +424,8 @@ impl JobStore {
     }
 
     /// Adds a checked histogram of `unit` into every shard that lacks it,
-    /// under the tile's lock (merges of other tiles run meanwhile).
+    /// under the tile's lock (merges of other tiles run meanwhile): what
+    /// [`JobStore::merge_traced`] does, with no chunk to keep.
     fn merge(&self, unit: Unit, decoded: &TileHistogram) -> Result<Ingest, StoreError> {
         let unit_index = unit.index;
         if self.is_done(unit_index) {
@@ -326,8 +481,18 @@ impl JobStore {
         Ok(if merged_any { Ingest::Merged } else { Ingest::Duplicate })
     }
 
-    /// The accumulator of (shard, tile), if any unit has reached it.
+    /// The sums of (shard, tile) over every merged unit (its accumulator and
+    /// the tile's kept uploads), if any unit has reached it.
     pub fn read_accumulator(&self, shard: usize, tile: usize) -> Result<Option<Accumulator>, StoreError> {
+        // Under the tile's lock: a fold between reading the accumulator and
+        // listing the kept files would hide the units it moved.
+        let _guard = self.tile_locks[tile].lock().expect("lock");
+        let kept = self.kept_chunks(tile)?;
+        self.with_kept(shard, tile, self.stored_accumulator(shard, tile)?, &kept)
+    }
+
+    /// The accumulator file of (shard, tile) alone, if there is one.
+    fn stored_accumulator(&self, shard: usize, tile: usize) -> Result<Option<Accumulator>, StoreError> {
         let path = self.accumulator_path(shard, tile);
         match fs::read(&path) {
             Ok(bytes) => {
@@ -338,28 +503,53 @@ impl JobStore {
         }
     }
 
-    /// The header of the accumulator of (shard, tile), if any unit has reached it (its data is not read).
+    /// The header [`JobStore::read_accumulator`] would give for (shard, tile),
+    /// if any unit has reached it, without reading sums (of the kept uploads
+    /// only their EXR headers, and only for shard 0, which counts `dropped`).
     pub fn read_accumulator_header(&self, shard: usize, tile: usize) -> Result<Option<AccumulatorHeader>, StoreError> {
+        let _guard = self.tile_locks[tile].lock().expect("lock");
         let path = self.accumulator_path(shard, tile);
-        match fs::File::open(&path) {
-            Ok(file) => Accumulator::read_header(std::io::BufReader::new(file))
-                .map(Some)
-                .map_err(|source| StoreError::Accumulator { path, source }),
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-            Err(e) => Err(StoreError::Io { path, source: e }),
+        let stored = match fs::File::open(&path) {
+            Ok(file) => Some(
+                Accumulator::read_header(std::io::BufReader::new(file))
+                    .map_err(|source| StoreError::Accumulator { path, source })?,
+            ),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
+            Err(e) => return Err(StoreError::Io { path, source: e }),
+        };
+        let kept = self.kept_chunks(tile)?;
+        let (first, count) = self.shard_range(shard);
+        let mut header = match stored {
+            Some(header) => header,
+            None if kept.is_empty() => return Ok(None),
+            None => AccumulatorHeader {
+                job: self.job.id.clone(),
+                tile: self.units[tile].tile,
+                first_bin: first,
+                bin_count: count,
+                units: Vec::new(),
+                dropped: 0,
+            },
+        };
+        for k in kept {
+            let Err(position) = header.units.binary_search(&k.unit) else { continue };
+            if shard == 0 {
+                let file = fs::File::open(&k.path).map_err(io(&k.path))?;
+                let info = self.chunk_info(&self.units[k.unit as usize]);
+                header.dropped += read_chunk_summary(std::io::BufReader::new(file), &info)
+                    .map_err(|source| StoreError::KeptChunk { path: k.path.clone(), source })?
+                    .dropped;
+            }
+            header.units.insert(position, k.unit);
         }
+        Ok(Some(header))
     }
 
     /// Total dropped contributions of merged units.
     pub fn dropped(&self) -> Result<u64, StoreError> {
         let mut total = 0;
         for tile in 0..self.job.tile_count() as usize {
-            let path = self.accumulator_path(0, tile);
-            if let Ok(file) = fs::File::open(&path) {
-                total += Accumulator::read_header(std::io::BufReader::new(file))
-                    .map_err(|source| StoreError::Accumulator { path, source })?
-                    .dropped;
-            }
+            total += self.read_accumulator_header(0, tile)?.map_or(0, |h| h.dropped);
         }
         Ok(total)
     }

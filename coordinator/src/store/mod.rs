@@ -3,6 +3,7 @@
 //! ```text
 //! DATA/jobs/<id>/job.json                   the job record (only its priority is rewritten)
 //! DATA/jobs/<id>/acc/s<shard>/t<tile>.acc   one accumulator per (shard, tile)
+//! DATA/jobs/<id>/units/t<tile>/u<unit>.exr  an upload kept as it came, until folded into its tile's accumulators
 //! DATA/jobs/<id>/cancelled                  present once cancelled
 //! ```
 //!
@@ -52,6 +53,8 @@ pub enum StoreError {
     Io { path: PathBuf, source: std::io::Error },
     #[error("{path}: {source}")]
     Accumulator { path: PathBuf, source: AccumulatorError },
+    #[error("{path}: kept upload is unreadable: {source}")]
+    KeptChunk { path: PathBuf, source: ChunkError },
     #[error("{path}: does not belong to this job or tile")]
     ForeignAccumulator { path: PathBuf },
     #[error("{path}: job record is unreadable: {reason}")]

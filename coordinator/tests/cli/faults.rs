@@ -44,11 +44,7 @@ fn trace(c: &Client, grant: &LeaseGrant) -> Vec<u8> {
 
 /// Units present in every shard of the job, read from the data directory.
 fn merged_units(data: &Path, job: &str) -> std::collections::BTreeSet<u32> {
-    let mut per_shard: std::collections::BTreeMap<String, std::collections::BTreeSet<u32>> = Default::default();
-    for ((shard, _), units) in accumulator_units(data, job) {
-        per_shard.entry(shard).or_default().extend(units);
-    }
-    let mut shards = per_shard.into_values();
+    let mut shards = crate::support::units_by_shard(data, job).into_values();
     let first = shards.next().unwrap_or_default();
     shards.fold(first, |acc, s| acc.intersection(&s).copied().collect())
 }
@@ -376,11 +372,10 @@ fn full_disk_pauses_the_job_and_it_resumes_when_space_is_freed() {
     drop(worker.take());
     let before = crate::cluster::snapshot_dir(&data);
     let merged = merged_units(&data, &job);
-    // A missing unit whose tile already has an accumulator, so the refused
-    // write is a replacement: the old file must survive it whole.
+    // A missing unit whose tile already holds a unit, so its upload would
+    // be kept beside it (or fold into its accumulators): every file there
+    // must survive the refused write whole.
     let missing = (0..96u32).find(|u| !merged.contains(u) && merged.contains(&(u % 12))).expect("a missing unit");
-    let existing = data.join("jobs").join(&job).join("acc").join("s00000").join(format!("t{:06}.acc", missing % 12));
-    assert!(existing.exists(), "{} should exist", existing.display());
     let spec: JobSpec =
         serde_json::from_slice(&c.get(&format!("/v1/jobs/{job}/spec")).expect("spec").body).expect("json");
     let unit = spec.validate().expect("valid").units()[missing as usize];

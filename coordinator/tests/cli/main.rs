@@ -10,6 +10,7 @@ mod feedback;
 mod hostile;
 mod http;
 mod jobs;
+mod kept_uploads;
 mod load;
 mod local_render;
 mod movie;

@@ -72,7 +72,9 @@ fn a_65536_square_job_is_refused_with_the_disk_it_would_need() {
     eprintln!("lux submit: {:?}\n{message}", output.status);
     assert_eq!(output.status.code(), Some(2), "{message}");
     assert!(
-        message.contains("the store needs up to 18.8 TiB of disk for its accumulators (and the outputs up to 11.8 TiB"),
+        message.contains(
+            "the store needs up to 28.1 TiB of disk for its accumulators and kept uploads (and the outputs up to 11.8 TiB"
+        ),
         "{message}"
     );
     assert!(message.contains("free"), "{message}");

@@ -200,22 +200,64 @@ pub fn accumulator_units(data: &Path, job: &str) -> Vec<((String, String), Vec<u
     out
 }
 
+/// The uploads of `job` kept as they came and not yet folded into the
+/// accumulators (`units/t<tile>/u<unit>.exr`), by tile, units ascending.
+pub fn kept_units(data: &Path, job: &str) -> Vec<(u32, Vec<u32>)> {
+    let mut out = Vec::new();
+    let Ok(tiles) = std::fs::read_dir(data.join("jobs").join(job).join("units")) else { return out };
+    for tile in tiles.filter_map(|e| e.ok()) {
+        let t: u32 = tile.file_name().to_string_lossy().trim_start_matches('t').parse().expect("tile directory");
+        let mut units: Vec<u32> = std::fs::read_dir(tile.path())
+            .expect("tile dir")
+            .filter_map(|e| e.ok())
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .filter(|n| !n.starts_with('.'))
+            .map(|n| n.trim_start_matches('u').trim_end_matches(".exr").parse().expect("kept unit file"))
+            .collect();
+        units.sort_unstable();
+        out.push((t, units));
+    }
+    out.sort();
+    out
+}
+
+/// The units each shard holds, by shard directory name: its accumulators'
+/// lists and every kept upload (which holds its unit for every shard). A
+/// unit both kept and in an accumulator (a crash while folding) counts once,
+/// as the store reads it. Before any fold there is no shard directory: the
+/// kept units are then listed under "kept".
+pub fn units_by_shard(data: &Path, job: &str) -> std::collections::BTreeMap<String, std::collections::BTreeSet<u32>> {
+    let mut per_shard: std::collections::BTreeMap<String, std::collections::BTreeSet<u32>> = Default::default();
+    for ((shard, _), list) in accumulator_units(data, job) {
+        per_shard.entry(shard).or_default().extend(list);
+    }
+    let kept: Vec<u32> = kept_units(data, job).into_iter().flat_map(|(_, units)| units).collect();
+    if per_shard.is_empty() && !kept.is_empty() {
+        per_shard.insert("kept".into(), Default::default());
+    }
+    for units in per_shard.values_mut() {
+        units.extend(&kept);
+    }
+    per_shard
+}
+
 /// Asserts every unit of the plan is in every shard exactly once: each
-/// accumulator's list is strictly ascending (no unit twice), holds only its
-/// own tile's units, and each shard's lists together are all `units` units.
+/// accumulator's list is strictly ascending (no unit twice), every
+/// accumulator and kept upload holds only its own tile's units, and each
+/// shard's lists with the kept uploads are together all `units` units.
 pub fn assert_each_unit_merged_once(data: &Path, job: &str, units: u32, tiles: u32) {
-    let accs = accumulator_units(data, job);
-    let mut per_shard: std::collections::BTreeMap<String, Vec<u32>> = Default::default();
-    for ((shard, tile), list) in &accs {
+    for ((shard, tile), list) in &accumulator_units(data, job) {
         assert!(list.windows(2).all(|w| w[0] < w[1]), "{shard}/{tile} lists a unit twice or out of order: {list:?}");
         let t: u32 = tile.trim_start_matches('t').trim_end_matches(".acc").parse().expect("tile number");
         assert!(list.iter().all(|u| u % tiles == t), "{shard}/{tile} holds another tile's unit: {list:?}");
-        per_shard.entry(shard.clone()).or_default().extend(list);
     }
-    assert!(!per_shard.is_empty(), "no accumulators for {job}");
-    for (shard, mut all) in per_shard {
-        all.sort_unstable();
-        assert_eq!(all, (0..units).collect::<Vec<_>>(), "shard {shard}: units missing or merged twice");
+    for (t, list) in kept_units(data, job) {
+        assert!(list.iter().all(|u| u % tiles == t), "units/t{t:06} keeps another tile's unit: {list:?}");
+    }
+    let per_shard = units_by_shard(data, job);
+    assert!(!per_shard.is_empty(), "no accumulators or kept uploads for {job}");
+    for (shard, all) in per_shard {
+        assert_eq!(all.into_iter().collect::<Vec<_>>(), (0..units).collect::<Vec<_>>(), "shard {shard}: units missing");
     }
 }
 
