@@ -328,18 +328,62 @@ impl JobStore {
         Ok(Ingest::Merged)
     }
 
-    /// Adds a tile's kept uploads into its accumulators, shard by shard, then
-    /// removes them; the caller holds the tile's lock. A crash in between
-    /// leaves a unit both in an accumulator and kept: readers and the next
-    /// fold go by the accumulator's unit list, so it counts once.
+    /// Adds a tile's kept uploads into its accumulators, then removes them;
+    /// the caller holds the tile's lock. Each upload is decoded once, whole,
+    /// into every shard that lacks it (not once per shard: a 1920 × 1080
+    /// job has 40), adding the same values in the same order as a read.
+    /// A crash in between leaves a unit both in an accumulator and kept:
+    /// readers and the next fold go by the accumulator's unit list, so it
+    /// counts once.
     fn fold(&self, tile: usize, kept: &[KeptChunk]) -> Result<(), StoreError> {
+        let rect = self.units[tile].tile;
+        let bins = self.job.settings.bins().count();
+        let mut accs = Vec::with_capacity(self.shard_count());
         for shard in 0..self.shard_count() {
+            let (first, count) = self.shard_range(shard);
             let stored = self.stored_accumulator(shard, tile)?;
             let before = stored.as_ref().map(|a| a.header.units.len());
-            if let Some(acc) = self.with_kept(shard, tile, stored, kept)? {
-                if Some(acc.header.units.len()) != before {
-                    replace_file(&self.accumulator_path(shard, tile), &acc.encode())?;
+            let acc = stored.unwrap_or_else(|| {
+                Accumulator::empty(AccumulatorHeader {
+                    job: self.job.id.clone(),
+                    tile: rect,
+                    first_bin: first,
+                    bin_count: count,
+                    units: Vec::new(),
+                    dropped: 0,
+                })
+            });
+            accs.push((acc, before));
+        }
+        let stride = bins as usize * 3;
+        let mut whole = vec![0.0f64; rect.pixel_count() * stride];
+        for kept in kept {
+            if accs.iter().all(|(acc, _)| acc.header.units.binary_search(&kept.unit).is_ok()) {
+                continue;
+            }
+            whole.fill(0.0);
+            let info = self.chunk_info(&self.units[kept.unit as usize]);
+            let file = fs::File::open(&kept.path).map_err(io(&kept.path))?;
+            let dropped = add_chunk_bins(std::io::BufReader::new(file), &info, 0..bins, &mut whole)
+                .map_err(|source| StoreError::KeptChunk { path: kept.path.clone(), source })?;
+            for (shard, (acc, _)) in accs.iter_mut().enumerate() {
+                let Err(position) = acc.header.units.binary_search(&kept.unit) else { continue };
+                let (first, count) = self.shard_range(shard);
+                let acc_stride = count as usize * 3;
+                for (sums, px) in acc.sums.chunks_exact_mut(acc_stride).zip(whole.chunks_exact(stride)) {
+                    for (s, v) in sums.iter_mut().zip(&px[first as usize * 3..][..acc_stride]) {
+                        *s += v;
+                    }
                 }
+                acc.header.units.insert(position, kept.unit);
+                if shard == 0 {
+                    acc.header.dropped += dropped;
+                }
+            }
+        }
+        for (shard, (acc, before)) in accs.iter().enumerate() {
+            if Some(acc.header.units.len()) != *before {
+                replace_file(&self.accumulator_path(shard, tile), &acc.encode())?;
             }
         }
         for k in kept {
