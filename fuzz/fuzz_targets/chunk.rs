@@ -1,7 +1,10 @@
 //! Arbitrary bytes as an uploaded EXR chunk, checked against fixed
 //! expectations: decoding answers a typed error or the unit's histogram,
 //! never panics (the decoder's own `catch_unwind` does not hide a panic
-//! here: libFuzzer's panic hook aborts first).
+//! here: libFuzzer's panic hook aborts first). The checks a coordinator
+//! keeps uploads by (`validate_chunk`) and reads them back with
+//! (`add_chunk_bins`) must accept exactly what the decoder accepts, and
+//! read the same values.
 //!
 //! Two expectations: the chunk `cargo run -p lux-common --example
 //! write_chunk -- OUT.exr` writes (40×24 tile, 120 bins, 3 parts) and the
@@ -12,7 +15,7 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use lux_common::chunk::{ChunkInfo, decode_chunk};
+use lux_common::chunk::{ChunkInfo, add_chunk_bins, decode_chunk, validate_chunk};
 use lux_common::job::{SampleRange, TileRect, Unit};
 
 fn expectation(small: bool) -> ChunkInfo {
@@ -37,10 +40,21 @@ fn expectation(small: bool) -> ChunkInfo {
 fuzz_target!(|data: &[u8]| {
     for small in [true, false] {
         let expected = expectation(small);
-        if let Ok(hist) = decode_chunk(data, &expected) {
+        let decoded = decode_chunk(data, &expected);
+        assert_eq!(validate_chunk(data, &expected).is_ok(), decoded.is_ok());
+        // The middle bins, across a part boundary where there is one.
+        let (first, count) = (expected.bins / 3, expected.bins / 2);
+        let stride = count as usize * 3;
+        let mut sums = vec![0.0; expected.unit.tile.pixel_count() * stride];
+        let added = add_chunk_bins(std::io::Cursor::new(data), &expected, first..first + count, &mut sums);
+        assert_eq!(added.is_ok(), decoded.is_ok());
+        if let Ok(hist) = decoded {
             assert_eq!(hist.rect(), expected.unit.tile);
             assert_eq!(hist.bins(), expected.bins);
             assert!(hist.data().iter().all(|v| v.is_finite() && *v >= 0.0));
+            for (px, record) in hist.data().chunks_exact(hist.pixel_stride()).enumerate() {
+                assert_eq!(&sums[px * stride..][..stride], &record[first as usize * 3..][..stride]);
+            }
         }
     }
 });
