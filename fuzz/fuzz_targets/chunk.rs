@@ -3,8 +3,8 @@
 //! never panics (the decoder's own `catch_unwind` does not hide a panic
 //! here: libFuzzer's panic hook aborts first). The checks a coordinator
 //! keeps uploads by (`validate_chunk`) and reads them back with
-//! (`add_chunk_bins`) must accept exactly what the decoder accepts, and
-//! read the same values.
+//! (`add_chunk_bins`, which reads only some parts) must accept what the
+//! decoder accepts (the first exactly that), and read the same values.
 //!
 //! Two expectations: the chunk `cargo run -p lux-common --example
 //! write_chunk -- OUT.exr` writes (40×24 tile, 120 bins, 3 parts) and the
@@ -47,8 +47,9 @@ fuzz_target!(|data: &[u8]| {
         let stride = count as usize * 3;
         let mut sums = vec![0.0; expected.unit.tile.pixel_count() * stride];
         let added = add_chunk_bins(std::io::Cursor::new(data), &expected, first..first + count, &mut sums);
-        assert_eq!(added.is_ok(), decoded.is_ok());
         if let Ok(hist) = decoded {
+            // (Not the converse: the parts it does not read are not checked.)
+            assert!(added.is_ok(), "{added:?}");
             assert_eq!(hist.rect(), expected.unit.tile);
             assert_eq!(hist.bins(), expected.bins);
             assert!(hist.data().iter().all(|v| v.is_finite() && *v >= 0.0));
