@@ -296,9 +296,9 @@ impl JobStore {
         ChunkInfo::for_unit(&self.job.id, *unit, &self.job.settings)
     }
 
-    /// Validates a chunk for unit `unit_index` and merges it into every
-    /// shard that does not hold it yet. Bad chunks change nothing.
-    /// The chunk is kept as it came and folded later (see the module note).
+    /// Validates a chunk for unit `unit_index` and, unless the unit is
+    /// merged already, keeps it as it came (folded into the accumulators
+    /// later: see the module note). Bad chunks change nothing.
     pub fn ingest(&self, unit_index: u32, bytes: &[u8]) -> Result<Ingest, StoreError> {
         let unit = self.mergeable_unit(unit_index)?;
         // Validate before anything else, duplicates included: a bad body is
@@ -536,15 +536,23 @@ impl JobStore {
     }
 
     /// The accumulator file of (shard, tile) alone, if there is one.
+    /// One of another job, tile or shard (a file copied in by hand) is an
+    /// error: its sums would be added in the wrong layout.
     fn stored_accumulator(&self, shard: usize, tile: usize) -> Result<Option<Accumulator>, StoreError> {
         let path = self.accumulator_path(shard, tile);
-        match fs::read(&path) {
+        let acc = match fs::read(&path) {
             Ok(bytes) => {
-                Accumulator::decode(&bytes).map(Some).map_err(|source| StoreError::Accumulator { path, source })
+                Accumulator::decode(&bytes).map_err(|source| StoreError::Accumulator { path: path.clone(), source })?
             }
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-            Err(e) => Err(StoreError::Io { path, source: e }),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+            Err(e) => return Err(StoreError::Io { path, source: e }),
+        };
+        let (first, count) = self.shard_range(shard);
+        let h = &acc.header;
+        if h.job != self.job.id || h.tile != self.units[tile].tile || h.first_bin != first || h.bin_count != count {
+            return Err(StoreError::ForeignAccumulator { path });
         }
+        Ok(Some(acc))
     }
 
     /// The header [`JobStore::read_accumulator`] would give for (shard, tile),

@@ -93,6 +93,12 @@ fn reads_are_the_same_before_and_after_uploads_are_folded_in() {
     let reopened = Store::open(&dir).expect("store").open_job(&job.job.id).expect("job");
     assert!(reopened.is_complete(), "a reopened store lost kept units");
     assert_reads(&reopened, &chunks, 11, "reopened");
+    // An accumulator copied over another tile's is refused, not added in the wrong layout.
+    let shard0 = job.dir().join("acc").join("s00000");
+    let (from, to) = if shard0.join("t000000.acc").exists() { (0, 1) } else { (1, 0) };
+    std::fs::copy(shard0.join(format!("t{from:06}.acc")), shard0.join(format!("t{to:06}.acc"))).expect("copy");
+    let err = reopened.read_accumulator(0, to).expect_err("a foreign accumulator");
+    assert!(err.to_string().contains("does not belong to this job or tile"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 
