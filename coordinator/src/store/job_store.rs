@@ -243,6 +243,19 @@ impl JobStore {
         self.units[tile].tile.pixel_count() as u64 * self.job.settings.bins().count() as u64 * 12
     }
 
+    /// The header of (shard, tile) before any unit reached it.
+    fn empty_header(&self, shard: usize, tile: usize) -> AccumulatorHeader {
+        let (first_bin, bin_count) = self.shard_range(shard);
+        AccumulatorHeader {
+            job: self.job.id.clone(),
+            tile: self.units[tile].tile,
+            first_bin,
+            bin_count,
+            units: Vec::new(),
+            dropped: 0,
+        }
+    }
+
     /// (units done, units in the plan).
     pub fn progress(&self) -> (usize, usize) {
         let done = self.done.lock().expect("lock");
@@ -340,19 +353,9 @@ impl JobStore {
         let bins = self.job.settings.bins().count();
         let mut accs = Vec::with_capacity(self.shard_count());
         for shard in 0..self.shard_count() {
-            let (first, count) = self.shard_range(shard);
             let stored = self.stored_accumulator(shard, tile)?;
             let before = stored.as_ref().map(|a| a.header.units.len());
-            let acc = stored.unwrap_or_else(|| {
-                Accumulator::empty(AccumulatorHeader {
-                    job: self.job.id.clone(),
-                    tile: rect,
-                    first_bin: first,
-                    bin_count: count,
-                    units: Vec::new(),
-                    dropped: 0,
-                })
-            });
+            let acc = stored.unwrap_or_else(|| Accumulator::empty(self.empty_header(shard, tile)));
             accs.push((acc, before));
         }
         let stride = bins as usize * 3;
@@ -410,14 +413,7 @@ impl JobStore {
         let mut acc = match stored {
             Some(acc) => acc,
             None if kept.is_empty() => return Ok(None),
-            None => Accumulator::empty(AccumulatorHeader {
-                job: self.job.id.clone(),
-                tile: self.units[tile].tile,
-                first_bin: first,
-                bin_count: count,
-                units: Vec::new(),
-                dropped: 0,
-            }),
+            None => Accumulator::empty(self.empty_header(shard, tile)),
         };
         for kept in kept {
             let Err(position) = acc.header.units.binary_search(&kept.unit) else { continue };
@@ -570,18 +566,10 @@ impl JobStore {
             Err(e) => return Err(StoreError::Io { path, source: e }),
         };
         let kept = self.kept_chunks(tile)?;
-        let (first, count) = self.shard_range(shard);
         let mut header = match stored {
             Some(header) => header,
             None if kept.is_empty() => return Ok(None),
-            None => AccumulatorHeader {
-                job: self.job.id.clone(),
-                tile: self.units[tile].tile,
-                first_bin: first,
-                bin_count: count,
-                units: Vec::new(),
-                dropped: 0,
-            },
+            None => self.empty_header(shard, tile),
         };
         for k in kept {
             let Err(position) = header.units.binary_search(&k.unit) else { continue };
