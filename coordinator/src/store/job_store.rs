@@ -369,19 +369,8 @@ impl JobStore {
             let file = fs::File::open(&kept.path).map_err(io(&kept.path))?;
             let dropped = add_chunk_bins(std::io::BufReader::new(file), &info, 0..bins, &mut whole)
                 .map_err(|source| StoreError::KeptChunk { path: kept.path.clone(), source })?;
-            for (shard, (acc, _)) in accs.iter_mut().enumerate() {
-                let Err(position) = acc.header.units.binary_search(&kept.unit) else { continue };
-                let (first, count) = self.shard_range(shard);
-                let acc_stride = count as usize * 3;
-                for (sums, px) in acc.sums.chunks_exact_mut(acc_stride).zip(whole.chunks_exact(stride)) {
-                    for (s, v) in sums.iter_mut().zip(&px[first as usize * 3..][..acc_stride]) {
-                        *s += v;
-                    }
-                }
-                acc.header.units.insert(position, kept.unit);
-                if shard == 0 {
-                    acc.header.dropped += dropped;
-                }
+            for (acc, _) in accs.iter_mut() {
+                add_unit(acc, kept.unit, &whole, dropped);
             }
         }
         for (shard, (acc, before)) in accs.iter().enumerate() {
@@ -477,45 +466,16 @@ impl JobStore {
         if self.deleted.load(std::sync::atomic::Ordering::SeqCst) {
             return Err(StoreError::UnknownJob(self.job.id.clone()));
         }
-        let stride = decoded.pixel_stride();
         let mut merged_any = false;
         for shard in 0..self.shard_count() {
-            let (first, count) = self.shard_range(shard);
-            let path = self.accumulator_path(shard, tile);
-            let mut acc = match fs::read(&path) {
-                Ok(bytes) => {
-                    let acc = Accumulator::decode(&bytes)
-                        .map_err(|source| StoreError::Accumulator { path: path.clone(), source })?;
-                    if acc.header.job != self.job.id || acc.header.tile != unit.tile || acc.header.first_bin != first {
-                        return Err(StoreError::ForeignAccumulator { path });
-                    }
-                    acc
-                }
-                Err(e) if e.kind() == std::io::ErrorKind::NotFound => Accumulator::empty(AccumulatorHeader {
-                    job: self.job.id.clone(),
-                    tile: unit.tile,
-                    first_bin: first,
-                    bin_count: count,
-                    units: Vec::new(),
-                    dropped: 0,
-                }),
-                Err(e) => return Err(StoreError::Io { path, source: e }),
-            };
-            let Err(position) = acc.header.units.binary_search(&unit_index) else {
-                continue; // this shard already has the unit (a crash between shards, or a retry)
-            };
-            let acc_stride = count as usize * 3;
-            for (px, sums) in decoded.data().chunks_exact(stride).zip(acc.sums.chunks_exact_mut(acc_stride)) {
-                for (s, v) in sums.iter_mut().zip(&px[first as usize * 3..(first + count) as usize * 3]) {
-                    *s += v;
-                }
+            let mut acc = self
+                .stored_accumulator(shard, tile)?
+                .unwrap_or_else(|| Accumulator::empty(self.empty_header(shard, tile)));
+            // false: this shard already has the unit (a crash between shards, or a retry)
+            if add_unit(&mut acc, unit_index, decoded.data(), decoded.dropped) {
+                replace_file(&self.accumulator_path(shard, tile), &acc.encode())?;
+                merged_any = true;
             }
-            acc.header.units.insert(position, unit_index);
-            if shard == 0 {
-                acc.header.dropped += decoded.dropped;
-            }
-            replace_file(&path, &acc.encode())?;
-            merged_any = true;
         }
         self.done.lock().expect("lock").set(unit_index as usize);
         Ok(if merged_any { Ingest::Merged } else { Ingest::Duplicate })
@@ -593,4 +553,24 @@ impl JobStore {
         }
         Ok(total)
     }
+}
+
+/// Adds one unit's sums to `acc` unless it lists the unit already, and lists
+/// it: `records` holds every bin of each pixel of the tile (RGB, pixel-major,
+/// as a tile histogram), of which `acc` takes its shard's bins; `dropped`
+/// counts on the first shard only. Whether it added.
+fn add_unit(acc: &mut Accumulator, unit: u32, records: &[f64], dropped: u64) -> bool {
+    let Err(position) = acc.header.units.binary_search(&unit) else { return false };
+    let (first, stride) = (acc.header.first_bin as usize * 3, acc.header.bin_count as usize * 3);
+    let record_len = records.len() / acc.header.tile.pixel_count().max(1);
+    for (sums, px) in acc.sums.chunks_exact_mut(stride).zip(records.chunks_exact(record_len)) {
+        for (s, v) in sums.iter_mut().zip(&px[first..first + stride]) {
+            *s += v;
+        }
+    }
+    acc.header.units.insert(position, unit);
+    if acc.header.first_bin == 0 {
+        acc.header.dropped += dropped;
+    }
+    true
 }
