@@ -1,7 +1,7 @@
 //! The per-bin linear EXR files (`exr/bin_NNNN.exr`).
 
 use super::{FinalReport, FinalizeError, Frame, OutputWriter, Shard, output_error};
-use crate::store::replace_file;
+use crate::store::write_output;
 use exr::prelude::*;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -59,7 +59,8 @@ impl OutputWriter for ExrBins {
     }
 }
 
-/// Linear RGB EXR of a row-major f64 RGB plane, written atomically.
+/// Linear RGB EXR of a row-major f64 RGB plane, written whole or not at all
+/// (made durable with the other outputs, before `render.json`).
 pub fn write_exr(path: &Path, w: usize, h: usize, plane: &[f64], precision: ExrPrecision) -> Result<(), FinalizeError> {
     // RLE, not ZIP: on this project's volumes (mostly black bins, noisy
     // lit ones) it was 4 % larger and 3-4 times cheaper to write (README, "Speed").
@@ -92,7 +93,7 @@ pub fn write_exr(path: &Path, w: usize, h: usize, plane: &[f64], precision: ExrP
         .to_buffered(&mut bytes),
     };
     result.map_err(|e| output_error(path, e))?;
-    replace_file(path, bytes.get_ref())?;
+    write_output(path, bytes.get_ref())?;
     Ok(())
 }
 

@@ -2,19 +2,19 @@
 
 use super::tonemap::tone_map;
 use super::{FinalizeError, output_error};
-use crate::store::replace_file;
+use crate::store::write_output;
 use std::io::Cursor;
 use std::path::Path;
 
-/// Writes the tone-mapped PNG of a row-major linear RGB plane, atomically.
+/// Writes the tone-mapped PNG of a row-major linear RGB plane, whole or not at all.
 pub fn write_png(path: &Path, w: usize, h: usize, plane: &[f64], exposure: f64) -> Result<(), FinalizeError> {
     write_rgb_png(path, w, h, &tone_mapped(plane, exposure, |v| v as f32))
 }
 
-/// Writes `w × h` sRGB bytes (row-major RGB) as a PNG, atomically.
+/// Writes `w × h` sRGB bytes (row-major RGB) as a PNG, whole or not at all.
 pub fn write_rgb_png(path: &Path, w: usize, h: usize, pixels: &[u8]) -> Result<(), FinalizeError> {
     let bytes = encode_rgb_png(w, h, pixels).map_err(|e| output_error(path, e))?;
-    replace_file(path, &bytes)?;
+    write_output(path, &bytes)?;
     Ok(())
 }
 

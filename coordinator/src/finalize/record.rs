@@ -1,7 +1,7 @@
 //! `render.json`: the record of a finished render, written last so its presence marks the job done.
 
 use super::{FinalReport, FinalizeError, output_error};
-use crate::store::{JobStore, atomic_write};
+use crate::store::{JobStore, atomic_write, sync_outputs};
 use std::path::Path;
 
 /// Writes `render.json` (last, so its presence marks a finished job):
@@ -41,6 +41,9 @@ pub fn write_render_record(
         map.extend(more);
     }
     let text = serde_json::to_string_pretty(&record).map_err(|e| output_error(out, e))?;
+    // Every output before it reaches the disk first, so a render.json that
+    // survives a power failure names outputs that did too.
+    sync_outputs(out)?;
     atomic_write(&out.join("render.json"), text.as_bytes())?;
     Ok(())
 }

@@ -93,7 +93,8 @@ impl MovieStream {
             match movie.finish() {
                 Ok(writer) => {
                     let file = writer.into_inner().map_err(|e| self.io_error(e.into_error()))?;
-                    file.sync_all().map_err(|e| self.io_error(e))?;
+                    // Made durable with the other outputs, before render.json.
+                    drop(file);
                     std::fs::rename(&self.partial, &self.target).map_err(|e| self.io_error(e))?;
                     tracing::info!(frames, seconds = self.seconds, "movie encoded");
                     report.video = Some(self.target.clone());

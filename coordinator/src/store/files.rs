@@ -54,6 +54,42 @@ fn write_replacing(path: &Path, bytes: &[u8], sync_dir: bool) -> Result<(), Stor
     result
 }
 
+/// Writes an output file (a bin's EXR, a frame): temporary file and rename,
+/// so a crash never leaves half of one under its name, but no fsync of its
+/// own. Outputs are made durable together, by one [`sync_outputs`] before
+/// `render.json` (whose presence marks them finished) is written with
+/// [`atomic_write`]: one fsync per file was most of a small render's
+/// finalisation (README, "Speed").
+pub fn write_output(path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    let dir = path.parent().expect("output paths have a parent");
+    fs::create_dir_all(dir).map_err(io(dir))?;
+    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("file");
+    let tmp = dir.join(format!(".{name}.out-{}-{}", std::process::id(), COUNTER.fetch_add(1, Ordering::Relaxed)));
+    let result = fs::write(&tmp, bytes).map_err(io(&tmp)).and_then(|()| fs::rename(&tmp, path).map_err(io(path)));
+    if result.is_err() {
+        let _ = fs::remove_file(&tmp);
+    }
+    result
+}
+
+/// Flushes every file written so far on the filesystem holding `dir` to
+/// disk (Linux `syncfs`; elsewhere `sync`): what makes the outputs of
+/// [`write_output`] durable before their `render.json` is written.
+pub fn sync_outputs(dir: &Path) -> Result<(), StoreError> {
+    #[cfg(target_os = "linux")]
+    {
+        let handle = fs::File::open(dir).map_err(io(dir))?;
+        rustix::fs::syncfs(&handle).map_err(|e| StoreError::Io { path: dir.to_path_buf(), source: e.into() })
+    }
+    #[cfg(not(target_os = "linux"))]
+    {
+        let _ = dir;
+        rustix::fs::sync();
+        Ok(())
+    }
+}
+
 /// The regular files under `root`, as sorted `/`-separated relative paths.
 /// Symbolic links are neither listed nor followed (finalisation writes none;
 /// one placed there could point anywhere), and hidden names (the temporary
@@ -80,4 +116,29 @@ pub fn list_regular_files(root: &Path) -> Vec<String> {
     walk(root, root, &mut files);
     files.sort();
     files
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An output replaces what was there whole, leaves no temporary file,
+    /// and a failed write (its folder is a file) leaves nothing behind.
+    #[test]
+    fn an_output_is_written_whole_and_a_failed_one_leaves_nothing() {
+        let dir = std::env::temp_dir().join(format!("lux-output-test-{}", std::process::id()));
+        let _ = fs::remove_dir_all(&dir);
+        let path = dir.join("exr").join("bin_0000.exr");
+        write_output(&path, b"old").expect("first write");
+        write_output(&path, b"new contents").expect("second write");
+        assert_eq!(fs::read(&path).expect("read"), b"new contents");
+        sync_outputs(&dir).expect("syncfs");
+        let names: Vec<_> =
+            fs::read_dir(dir.join("exr")).expect("list").map(|e| e.expect("entry").file_name()).collect();
+        assert_eq!(names, ["bin_0000.exr"], "no temporary file is left");
+        let blocked = dir.join("exr").join("bin_0000.exr").join("under-a-file.exr");
+        assert!(matches!(write_output(&blocked, b"x"), Err(StoreError::Io { .. })));
+        assert_eq!(fs::read(&path).expect("read"), b"new contents", "the existing output is untouched");
+        let _ = fs::remove_dir_all(&dir);
+    }
 }

@@ -23,7 +23,7 @@ mod manage;
 
 pub use accumulator::{Accumulator, AccumulatorError, AccumulatorHeader};
 pub use assets::{StoreAssets, is_hash};
-pub use files::{atomic_write, is_disk_full, list_regular_files, replace_file};
+pub use files::{atomic_write, is_disk_full, list_regular_files, replace_file, sync_outputs, write_output};
 pub use job_store::{Ingest, JobStore};
 pub use manage::disk_bytes;
 
