@@ -29,14 +29,15 @@ pub const PILOT_MAX_ROUNDS: u32 = 64;
 /// Nor more than this fraction of the job's own paths (after its first
 /// round): the pilot's paths are not part of the render, so a small job
 /// pays at most about this much for its estimate.
-pub const PILOT_MAX_JOB_FRACTION: f64 = 0.05;
+pub const PILOT_MAX_JOB_FRACTION: f64 = 0.01;
 
 /// The pilot's measurement and what it predicts.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TraceEstimate {
-    /// Camera paths the pilot traced.
+    /// Camera paths the pilot's timed rounds traced (every round but the
+    /// first, a warm-up, when it ran more than one).
     pub pilot_paths: u64,
-    /// Wall-clock seconds the pilot took.
+    /// Wall-clock seconds those rounds took.
     pub pilot_seconds: f64,
     /// Threads the pilot (and the render) ran on.
     pub threads: usize,
@@ -133,15 +134,27 @@ fn pilot_done(elapsed_s: f64, pilot_paths: u64, paths: u64) -> bool {
 pub fn estimate_trace(job: &ValidJob, paths: u64) -> Result<TraceEstimate, RenderError> {
     let started = Instant::now();
     let mut pilot_paths = 0u64;
+    // After the first round: its paths and the time it took.
+    let mut warm_up = None;
     for round in 0..PILOT_MAX_ROUNDS {
         let units = pilot_units(job, round);
         units.par_iter().try_for_each(|u| render_unit(&job.scene, &job.settings, u).map(drop))?;
         pilot_paths += units.iter().map(|u| u.samples.count).sum::<u64>();
-        if pilot_done(started.elapsed().as_secs_f64(), pilot_paths, paths) {
+        let elapsed_s = started.elapsed().as_secs_f64();
+        warm_up.get_or_insert((pilot_paths, elapsed_s));
+        if pilot_done(elapsed_s, pilot_paths, paths) {
             break;
         }
     }
-    Ok(TraceEstimate::from_pilot(pilot_paths, started.elapsed().as_secs_f64(), rayon::current_num_threads(), paths))
+    let elapsed_s = started.elapsed().as_secs_f64();
+    // The first round also wakes the pool's threads and fills the caches:
+    // with a short pilot (a small job's 1 %) it made the rate up to 1.6× too
+    // slow. The rate comes from the later rounds when there are any.
+    let (timed_paths, timed_s) = match warm_up {
+        Some((first_paths, first_s)) if first_paths < pilot_paths => (pilot_paths - first_paths, elapsed_s - first_s),
+        _ => (pilot_paths, elapsed_s),
+    };
+    Ok(TraceEstimate::from_pilot(timed_paths, timed_s, rayon::current_num_threads(), paths))
 }
 
 #[cfg(test)]
@@ -188,14 +201,14 @@ mod tests {
     }
 
     /// Regression: the pilot took its 0.2 s even for a job whose tracing
-    /// takes a second, a fifth of that render's fixed cost.
+    /// takes a second, a fifth of that render's fixed cost (and at 5 % of
+    /// the job's paths, still 5–7 % of a 160 × 120 × 64 spp render's wall time).
     #[test]
     fn a_small_job_pilots_at_most_its_share_of_its_paths() {
         let paths = 160 * 120 * 64;
         let round = PILOT_PIXELS * PILOT_SAMPLES;
         assert!(!pilot_done(0.01, round, paths), "one round is 0.7 % of this job");
-        assert!(!pilot_done(0.01, 7 * round, paths), "seven rounds are 4.7 %");
-        assert!(pilot_done(0.01, 8 * round, paths), "eight are 5.3 %");
+        assert!(pilot_done(0.01, 2 * round, paths), "two are 1.3 %");
         assert!(pilot_done(PILOT_MIN_SECONDS, round, 1000 * paths), "the time limit still holds");
         assert!(!pilot_done(0.01, 8 * round, 1000 * paths), "a big job pilots for the full time");
     }
