@@ -19,7 +19,7 @@ pub(crate) fn io(path: &Path) -> impl FnOnce(std::io::Error) -> StoreError + '_ 
 /// Writes `bytes` to `path` atomically: temporary file, fsync, rename, fsync
 /// of the directory (so the new name itself survives a power failure).
 pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
-    write_replacing(path, bytes, true)
+    write_replacing(path, bytes, Flush::FileAndDirectory)
 }
 
 /// Like [`atomic_write`] without the directory fsync: after a power failure
@@ -29,21 +29,34 @@ pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
 /// rewritten when `render.json` is missing. The directory fsync per
 /// accumulator cost a large share of the ingest time.
 pub fn replace_file(path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
-    write_replacing(path, bytes, false)
+    write_replacing(path, bytes, Flush::File)
 }
 
-fn write_replacing(path: &Path, bytes: &[u8], sync_dir: bool) -> Result<(), StoreError> {
+/// What a write fsyncs before it returns.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Flush {
+    /// Nothing: [`sync_outputs`] flushes the file later.
+    Nothing,
+    /// The file, before its rename.
+    File,
+    /// The file, and its directory after the rename.
+    FileAndDirectory,
+}
+
+fn write_replacing(path: &Path, bytes: &[u8], flush: Flush) -> Result<(), StoreError> {
     static COUNTER: AtomicU64 = AtomicU64::new(0);
-    let dir = path.parent().expect("store paths have a parent");
+    let dir = path.parent().expect("store and output paths have a parent");
     fs::create_dir_all(dir).map_err(io(dir))?;
     let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("file");
     let tmp = dir.join(format!(".{name}.tmp-{}-{}", std::process::id(), COUNTER.fetch_add(1, Ordering::Relaxed)));
     let result = (|| {
         let mut f = fs::File::create(&tmp).map_err(io(&tmp))?;
         f.write_all(bytes).map_err(io(&tmp))?;
-        f.sync_all().map_err(io(&tmp))?;
+        if flush != Flush::Nothing {
+            f.sync_all().map_err(io(&tmp))?;
+        }
         fs::rename(&tmp, path).map_err(io(path))?;
-        if sync_dir {
+        if flush == Flush::FileAndDirectory {
             fs::File::open(dir).and_then(|d| d.sync_all()).map_err(io(dir))?;
         }
         Ok(())
@@ -61,16 +74,7 @@ fn write_replacing(path: &Path, bytes: &[u8], sync_dir: bool) -> Result<(), Stor
 /// [`atomic_write`]: one fsync per file was most of a small render's
 /// finalisation (README, "Speed").
 pub fn write_output(path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
-    static COUNTER: AtomicU64 = AtomicU64::new(0);
-    let dir = path.parent().expect("output paths have a parent");
-    fs::create_dir_all(dir).map_err(io(dir))?;
-    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("file");
-    let tmp = dir.join(format!(".{name}.out-{}-{}", std::process::id(), COUNTER.fetch_add(1, Ordering::Relaxed)));
-    let result = fs::write(&tmp, bytes).map_err(io(&tmp)).and_then(|()| fs::rename(&tmp, path).map_err(io(path)));
-    if result.is_err() {
-        let _ = fs::remove_file(&tmp);
-    }
-    result
+    write_replacing(path, bytes, Flush::Nothing)
 }
 
 /// Flushes every file written so far on the filesystem holding `dir` to
