@@ -412,10 +412,7 @@ impl JobStore {
             let file = fs::File::open(&kept.path).map_err(io(&kept.path))?;
             let dropped = add_chunk_bins(std::io::BufReader::new(file), &info, first..first + count, &mut acc.sums)
                 .map_err(|source| StoreError::KeptChunk { path: kept.path.clone(), source })?;
-            acc.header.units.insert(position, kept.unit);
-            if shard == 0 {
-                acc.header.dropped += dropped;
-            }
+            list_unit(&mut acc.header, position, kept.unit, dropped);
         }
         Ok(Some(acc))
     }
@@ -503,12 +500,24 @@ impl JobStore {
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
             Err(e) => return Err(StoreError::Io { path, source: e }),
         };
+        self.check_stored_header(shard, tile, &acc.header, path)?;
+        Ok(Some(acc))
+    }
+
+    /// Refuses the header of an accumulator file of another job, tile or
+    /// shard (a file copied in by hand) found at (shard, tile)'s `path`.
+    fn check_stored_header(
+        &self,
+        shard: usize,
+        tile: usize,
+        h: &AccumulatorHeader,
+        path: PathBuf,
+    ) -> Result<(), StoreError> {
         let (first, count) = self.shard_range(shard);
-        let h = &acc.header;
         if h.job != self.job.id || h.tile != self.units[tile].tile || h.first_bin != first || h.bin_count != count {
             return Err(StoreError::ForeignAccumulator { path });
         }
-        Ok(Some(acc))
+        Ok(())
     }
 
     /// The header [`JobStore::read_accumulator`] would give for (shard, tile),
@@ -518,10 +527,12 @@ impl JobStore {
         let _guard = self.tile_locks[tile].lock().expect("lock");
         let path = self.accumulator_path(shard, tile);
         let stored = match fs::File::open(&path) {
-            Ok(file) => Some(
-                Accumulator::read_header(std::io::BufReader::new(file))
-                    .map_err(|source| StoreError::Accumulator { path, source })?,
-            ),
+            Ok(file) => {
+                let header = Accumulator::read_header(std::io::BufReader::new(file))
+                    .map_err(|source| StoreError::Accumulator { path: path.clone(), source })?;
+                self.check_stored_header(shard, tile, &header, path)?;
+                Some(header)
+            }
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
             Err(e) => return Err(StoreError::Io { path, source: e }),
         };
@@ -533,14 +544,17 @@ impl JobStore {
         };
         for k in kept {
             let Err(position) = header.units.binary_search(&k.unit) else { continue };
-            if shard == 0 {
+            // Only the first shard counts `dropped`: the others need no read.
+            let dropped = if header.first_bin == 0 {
                 let file = fs::File::open(&k.path).map_err(io(&k.path))?;
                 let info = self.chunk_info(&self.units[k.unit as usize]);
-                header.dropped += read_chunk_summary(std::io::BufReader::new(file), &info)
+                read_chunk_summary(std::io::BufReader::new(file), &info)
                     .map_err(|source| StoreError::KeptChunk { path: k.path.clone(), source })?
-                    .dropped;
-            }
-            header.units.insert(position, k.unit);
+                    .dropped
+            } else {
+                0
+            };
+            list_unit(&mut header, position, k.unit, dropped);
         }
         Ok(Some(header))
     }
@@ -568,9 +582,15 @@ fn add_unit(acc: &mut Accumulator, unit: u32, records: &[f64], dropped: u64) -> 
             *s += v;
         }
     }
-    acc.header.units.insert(position, unit);
-    if acc.header.first_bin == 0 {
-        acc.header.dropped += dropped;
-    }
+    list_unit(&mut acc.header, position, unit, dropped);
     true
+}
+
+/// Lists `unit` at `position` of the header's sorted unit list; its
+/// `dropped` count is kept by the first shard only (so each counts once).
+fn list_unit(header: &mut AccumulatorHeader, position: usize, unit: u32, dropped: u64) {
+    header.units.insert(position, unit);
+    if header.first_bin == 0 {
+        header.dropped += dropped;
+    }
 }

@@ -99,6 +99,9 @@ fn reads_are_the_same_before_and_after_uploads_are_folded_in() {
     std::fs::copy(shard0.join(format!("t{from:06}.acc")), shard0.join(format!("t{to:06}.acc"))).expect("copy");
     let err = reopened.read_accumulator(0, to).expect_err("a foreign accumulator");
     assert!(err.to_string().contains("does not belong to this job or tile"), "{err}");
+    // Regression: the header-only read (progress views, `dropped`) took it as this tile's.
+    let err = reopened.read_accumulator_header(0, to).expect_err("a foreign accumulator's header");
+    assert!(err.to_string().contains("does not belong to this job or tile"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 
