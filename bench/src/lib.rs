@@ -319,6 +319,7 @@ pub fn estimator_name(e: Estimator) -> &'static str {
     match e {
         Estimator::Brute => "brute",
         Estimator::Nee => "nee",
+        Estimator::Connect => "connect",
     }
 }
 
@@ -385,6 +386,11 @@ pub fn run_accuracy(options: &AccuracyOptions, log: &mut dyn FnMut(&str)) -> Res
         let nee = Config { estimator: "nee", sampler: sampler.name() };
         for (metric, clock) in choices {
             comparisons.extend(compare(&runs, brute, nee, metric, clock));
+        }
+        // Present only when the sweep ran `--estimators …,connect`.
+        let connect = Config { estimator: "connect", sampler: sampler.name() };
+        for metric in Metric::ALL {
+            comparisons.extend(compare(&runs, nee, connect, metric, Clock::Wall));
         }
     }
     for &estimator in &options.estimators {

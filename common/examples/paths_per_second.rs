@@ -1,5 +1,5 @@
 //! Camera paths per second for the default scene (640 × 480 × 200 bins unless told):
-//! `cargo run --release -p lux-common --example paths_per_second -- [brute|nee] [SPP] [REPEATS] [sobol|independent] [WIDTH HEIGHT] [encode]`.
+//! `cargo run --release -p lux-common --example paths_per_second -- [brute|nee|connect] [SPP] [REPEATS] [sobol|independent] [WIDTH HEIGHT] [encode]`.
 //! Prints one line per repeat and the median, for comparison with the original toy.
 //! `LUX_BENCH_SCENE=FILE.json` traces that scene instead of the gilded room.
 //! Each repeat times tracing (`render_unit` over all 64 × 64 tiles, one unit
@@ -21,6 +21,7 @@ fn main() {
     let args: Vec<String> = std::env::args().collect();
     let estimator = match args.get(1).map(String::as_str) {
         Some("nee") => Estimator::Nee,
+        Some("connect") => Estimator::Connect,
         _ => Estimator::Brute,
     };
     let spp: u64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(16);

@@ -16,6 +16,14 @@ pub enum Estimator {
     /// multiple importance sampling (power heuristic).
     #[default]
     Nee,
+    /// Next-event estimation, and each diffuse camera vertex also connected
+    /// to the vertex of one light path per camera path (a point on an
+    /// emitter and the diffuse surface its cosine-weighted ray lights
+    /// first); the three strategies weighted by the power heuristic
+    /// (`light_path.rs`). Costs a ray and a shadow ray more per vertex than
+    /// `nee`, and finds light that reaches the walls by way of a brightly
+    /// lit spot, such as the ceiling above a small light, far more often.
+    Connect,
 }
 
 impl Estimator {
@@ -23,20 +31,37 @@ impl Estimator {
     /// with a diffuse lobe.
     #[inline]
     pub fn samples_lights(self) -> bool {
-        self == Estimator::Nee
+        matches!(self, Estimator::Nee | Estimator::Connect)
+    }
+
+    /// Whether diffuse camera vertices are connected to a light path's vertex.
+    #[inline]
+    pub fn connects_light_vertices(self) -> bool {
+        self == Estimator::Connect
     }
 
     /// The MIS weight of an emitter found by BSDF sampling, given the
     /// previous vertex's lobe was specular (`after_specular`), the BSDF's pdf
     /// of the direction and the light sampler's pdf of the same point
     /// (solid angle, light choice included). `pdf_light` is only called when
-    /// the light sampler could have produced the point.
+    /// the light sampler could have produced the point. `pdf_connection` is
+    /// the light-vertex connection's pdf of the same path in the same
+    /// measure ([`crate::light_path::connection_pdf`]; 0 where it could not
+    /// have produced it).
     #[inline]
-    pub fn emitter_hit_weight(self, after_specular: bool, pdf_bsdf: f64, pdf_light: impl FnOnce() -> f64) -> f64 {
+    pub fn emitter_hit_weight(
+        self,
+        after_specular: bool,
+        pdf_bsdf: f64,
+        pdf_light: impl FnOnce() -> f64,
+        pdf_connection: f64,
+    ) -> f64 {
         match self {
             Estimator::Brute => 1.0,
-            Estimator::Nee if after_specular => 1.0,
-            Estimator::Nee => crate::sampling::power_heuristic(pdf_bsdf, pdf_light()),
+            Estimator::Nee | Estimator::Connect if after_specular => 1.0,
+            Estimator::Nee | Estimator::Connect => {
+                crate::light_path::power_heuristic3(pdf_bsdf, pdf_light(), pdf_connection)
+            }
         }
     }
 }

@@ -7,10 +7,10 @@
 //! into arrival times and bins; the integrator knows nothing about time bins.
 
 use crate::estimator::PathSettings;
+use crate::light_path::{LightVertex, area_pdf, connection_pdf, power_heuristic3, trace_light_vertex};
 use crate::material::{Lobe, Material, Rgb, ShadingPoint};
 use crate::ray::Ray;
 use crate::sampler::SampleStream;
-use crate::sampling::power_heuristic;
 use crate::scene::Scene;
 use crate::shape::Shape;
 use glam::DVec3;
@@ -50,6 +50,9 @@ pub fn trace_path(
     };
     let estimator = settings.estimator;
     let has_lights = !scene.lights().is_empty();
+    let connects = estimator.connects_light_vertices() && has_lights;
+    // Traced when the first vertex that can connect to it is reached.
+    let mut light_vertex: Option<Option<LightVertex>> = None;
 
     let mut ray = primary;
     let mut beta = DVec3::ONE;
@@ -59,6 +62,13 @@ pub fn trace_path(
     let mut prev_lobe = Lobe::Specular; // the camera is a delta "lobe"
     let mut prev_pdf = 0.0_f64;
     let mut prev_point = ray.origin;
+    // Whether the previous vertex connected to the light vertex (so the
+    // connection could have made the path through this hit); and, for a
+    // BSDF-sampled emitter hit from the previous vertex, A there and the
+    // cosine there toward the emitter (see `light_path.rs`).
+    let mut prev_connected = false;
+    let mut prev_arrival_area_pdf = 0.0_f64;
+    let mut prev_cos_toward_light = 0.0_f64;
 
     for depth in 1..=settings.max_depth {
         let Some(hit) = scene.intersect(&ray, f64::INFINITY) else {
@@ -69,13 +79,25 @@ pub fn trace_path(
 
         if let Material::Emitter { radiance } = object.material {
             if hit.hit.normal.dot(ray.dir) < 0.0 {
-                let weight = estimator.emitter_hit_weight(prev_lobe == Lobe::Specular, prev_pdf, || {
-                    object.shape.pdf_toward(prev_point, ray.dir, &hit.hit) * scene.light_pick_pdf(hit.object)
-                });
+                let pdf_connection =
+                    connection_pdf(emit_pdf_area(scene, hit.object), prev_cos_toward_light, prev_arrival_area_pdf);
+                let weight = estimator.emitter_hit_weight(
+                    prev_lobe == Lobe::Specular,
+                    prev_pdf,
+                    || object.shape.pdf_toward(prev_point, ray.dir, &hit.hit) * scene.light_pick_pdf(hit.object),
+                    pdf_connection,
+                );
                 emit(length_m, beta * radiance * weight);
             }
             break; // emitters absorb
         }
+        // The BSDF pdf of reaching this point from the previous vertex, in
+        // area measure, when the connection is a third way to sample it.
+        let arrival_area_pdf = if prev_connected && prev_lobe == Lobe::Diffuse {
+            area_pdf(prev_pdf, hit.hit.normal.dot(ray.dir), hit.hit.t_m)
+        } else {
+            0.0
+        };
         if depth == settings.max_depth {
             break;
         }
@@ -104,9 +126,26 @@ pub fn trace_path(
                     };
                     if unoccluded {
                         let pdf_light = ls.pdf * choice.pdf;
-                        let weight = power_heuristic(pdf_light, eval.pdf) / pdf_light;
+                        let pdf_connection = connection_pdf(
+                            emit_pdf_area(scene, light_index),
+                            hit.hit.normal.dot(ls.wi),
+                            arrival_area_pdf,
+                        );
+                        let weight = power_heuristic3(pdf_light, eval.pdf, pdf_connection) / pdf_light;
                         emit(length_m + ls.distance_m * medium_ior, beta * eval.f_cos * *radiance * weight);
                     }
+                }
+            }
+        }
+
+        // The connection makes paths of depth + 2 segments.
+        let connected =
+            connects && medium_ior == 1.0 && depth + 2 <= settings.max_depth && object.material.has_diffuse_lobe();
+        if connected {
+            let lv = *light_vertex.get_or_insert_with(|| trace_light_vertex(scene, stream));
+            if let Some(lv) = lv {
+                if let Some(c) = connect(scene, &sp, &object.material, point, hit.hit.normal, &lv) {
+                    emit(length_m + c.distance_m + lv.light_distance_m, beta * c.contribution);
                 }
             }
         }
@@ -125,6 +164,10 @@ pub fn trace_path(
         if beta == DVec3::ZERO {
             break;
         }
+        // Zero unless this vertex is diffuse: a specular one cannot be a light vertex.
+        prev_arrival_area_pdf = if bs.lobe == Lobe::Diffuse { arrival_area_pdf } else { 0.0 };
+        prev_cos_toward_light = hit.hit.normal.dot(bs.wi);
+        prev_connected = connected;
         prev_lobe = bs.lobe;
         prev_pdf = bs.pdf;
         prev_point = point;
@@ -132,4 +175,69 @@ pub fn trace_path(
         ray = Ray::spawn(point, hit.hit.normal, bs.wi);
     }
     outcome
+}
+
+/// An emitter's area pdf of a light path starting at one of its points: its pick probability over its area.
+#[inline]
+fn emit_pdf_area(scene: &Scene, light: u32) -> f64 {
+    scene.light_pick_pdf(light) / scene.objects()[light as usize].shape.area_m2()
+}
+
+/// What connecting a camera vertex to a light vertex delivers.
+#[derive(Debug, Clone, Copy)]
+struct Connection {
+    /// Radiance per unit camera-path throughput, MIS weight included.
+    contribution: Rgb,
+    /// Camera vertex to light vertex, metres (in vacuum).
+    distance_m: f64,
+}
+
+/// Connects the camera vertex at `point` (geometric normal `normal`,
+/// shading `sp`, material `material`) to the light vertex `lv`: both BSDFs,
+/// the geometry between them, visibility, and the weight of the connection
+/// against next-event estimation and the BSDF sample at the light vertex.
+#[inline]
+fn connect(
+    scene: &Scene,
+    sp: &ShadingPoint,
+    material: &Material,
+    point: DVec3,
+    normal: DVec3,
+    lv: &LightVertex,
+) -> Option<Connection> {
+    let to_z = lv.point - point;
+    let distance_m = to_z.length();
+    if !(distance_m > 0.0) {
+        return None;
+    }
+    let wi = to_z / distance_m;
+    let at_x = material.eval(sp, wi);
+    if !(at_x.pdf > 0.0) {
+        return None;
+    }
+    // The camera vertex and the light must lie on one side of the surface at z.
+    let cos_z_x = -lv.normal.dot(wi);
+    let cos_z_light = lv.normal.dot(lv.to_light);
+    if !(cos_z_x * cos_z_light > 0.0) {
+        return None;
+    }
+    let surface = &scene.objects()[lv.object as usize];
+    let at_z = surface.material.eval(&ShadingPoint { wo: -wi, normal: lv.shading_normal }, lv.to_light);
+    if !(at_z.pdf > 0.0) {
+        return None;
+    }
+    let pdf_connection = connection_pdf(lv.emit_pdf_area, cos_z_light, area_pdf(at_x.pdf, cos_z_x, distance_m));
+    let weight = power_heuristic3(pdf_connection, lv.nee_pdf, at_z.pdf);
+    if !(weight > 0.0) {
+        return None;
+    }
+    let scale = 1.0 + point.abs().max_element().max(lv.point.abs().max_element());
+    let shadow = Ray::spawn(point, normal, wi);
+    if scene.occluded(&shadow, distance_m - SHADOW_CLIP_RELATIVE * scale, u32::MAX) {
+        return None;
+    }
+    // f_x·cos_x · G's remaining |cos_z,x| / d² · f_z·cos_z,y · (π L / p_emit) / |cos_z,y|:
+    // the light path's pdf in area measure at z has the cosine toward y in it.
+    let geometry = cos_z_x.abs() / (distance_m * distance_m) / cos_z_light.abs();
+    Some(Connection { contribution: at_x.f_cos * at_z.f_cos * lv.power * (geometry * weight), distance_m })
 }

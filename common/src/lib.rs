@@ -21,6 +21,7 @@ pub mod filter;
 pub mod histogram;
 pub mod integrator;
 pub mod job;
+pub mod light_path;
 pub mod material;
 pub mod mesh;
 pub mod pulse;

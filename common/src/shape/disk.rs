@@ -57,11 +57,15 @@ impl Disk {
         (local.x * local.x + local.y * local.y <= 1.0).then_some(t)
     }
 
-    pub(super) fn sample_toward(&self, reference: DVec3, u: DVec2) -> Option<ShapeSample> {
-        // Uniform on the unit disk; an affine map keeps it uniform by area.
+    /// The point `u` maps to, uniformly by area: uniform on the unit disk,
+    /// and an affine map keeps it uniform.
+    pub(super) fn point_at(&self, u: DVec2) -> DVec3 {
         let r = u.x.sqrt();
         let phi = std::f64::consts::TAU * u.y;
-        let point = self.to_world.point(DVec3::new(r * phi.cos(), r * phi.sin(), 0.0));
-        area_sample(reference, point, self.normal, self.area_m2)
+        self.to_world.point(DVec3::new(r * phi.cos(), r * phi.sin(), 0.0))
+    }
+
+    pub(super) fn sample_toward(&self, reference: DVec3, u: DVec2) -> Option<ShapeSample> {
+        area_sample(reference, self.point_at(u), self.normal, self.area_m2)
     }
 }

@@ -129,6 +129,16 @@ pub struct ShapeSample {
     pub pdf: f64,
 }
 
+/// A point chosen uniformly by area on a shape (where an emitter's light
+/// leaves from), with the geometric normal its emitting side faces.
+#[derive(Debug, Clone, Copy)]
+pub struct AreaSample {
+    pub point: DVec3,
+    pub normal: DVec3,
+    /// Per square metre: 1 / area.
+    pub pdf_area: f64,
+}
+
 impl Shape {
     /// How many primitives the aggregate holds for this shape.
     pub fn primitive_count(&self) -> usize {
@@ -217,6 +227,20 @@ impl Shape {
                 area_sample(reference, point, normal, m.area_m2())
             }
         }
+    }
+
+    /// A point uniformly by area over the whole shape (a light path's start).
+    pub fn sample_area(&self, u: DVec2) -> AreaSample {
+        let (point, normal) = match self {
+            Shape::Sphere(s) => {
+                let n = crate::sampling::square_to_uniform_sphere(u);
+                (s.center + n * s.radius, n)
+            }
+            Shape::Quad(q) => (q.corner + q.edge_u * u.x + q.edge_v * u.y, q.normal),
+            Shape::Disk(d) => (d.point_at(u), d.normal()),
+            Shape::Mesh(m) => m.sample_point(u),
+        };
+        AreaSample { point, normal, pdf_area: 1.0 / self.area_m2() }
     }
 
     /// Solid-angle pdf of [`Shape::sample_toward`] choosing the point `hit`
@@ -383,6 +407,42 @@ mod tests {
 
     fn ray(origin: DVec3, dir: DVec3) -> Ray {
         Ray { origin, dir: dir.normalize() }
+    }
+
+    /// `sample_area` puts its points on the shape, with the emitting normal
+    /// and a pdf of one over the area; a ray back along the normal from just
+    /// outside finds the surface there.
+    #[test]
+    fn area_samples_lie_on_the_shape() {
+        let sphere = Shape::Sphere(Sphere { center: DVec3::new(0.3, -0.2, 1.0), radius: 0.4 });
+        let quad = Shape::Quad(
+            Quad::new(DVec3::new(-1.0, 0.5, 0.0), DVec3::new(2.0, 0.0, 0.0), DVec3::new(0.0, 0.0, 1.5)).expect("quad"),
+        );
+        let disk = Shape::Disk(
+            disk::Disk::new(
+                crate::transform::Transform::from_rows([
+                    [0.5, 0.0, 0.0, 1.0],
+                    [0.0, 0.0, 0.25, 2.0],
+                    [0.0, 1.0, 0.0, 3.0],
+                    [0.0, 0.0, 0.0, 1.0],
+                ])
+                .expect("affine"),
+            )
+            .expect("disk"),
+        );
+        for shape in [sphere, quad, disk] {
+            let mut stream = SampleStream::new(7, 0, 0);
+            for _ in 0..200 {
+                let s = shape.sample_area(stream.next_2d());
+                assert!((s.pdf_area * shape.area_m2() - 1.0).abs() < 1e-12, "{shape:?}");
+                assert!((s.normal.length() - 1.0).abs() < 1e-12, "{shape:?}");
+                let back = ray(s.point + s.normal * 1e-3, -s.normal);
+                let hit =
+                    shape.intersect(&back, 0.0, 1.0).unwrap_or_else(|| panic!("{shape:?}: nothing at {}", s.point));
+                assert!((hit.point - s.point).length() < 1e-9, "{shape:?}: {} vs {}", hit.point, s.point);
+                assert!((hit.normal - s.normal).length() < 1e-9, "{shape:?}: normal {} vs {}", hit.normal, s.normal);
+            }
+        }
     }
 
     #[test]

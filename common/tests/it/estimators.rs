@@ -1,6 +1,6 @@
-//! Brute force and next-event estimation agree on the default scene (ARCHITECTURE.md, invariant 1).
+//! Brute force, next-event estimation and NEE with light-vertex connections agree (ARCHITECTURE.md, invariant 1).
 
-use crate::support::{MapAssets, closed_box, full_frame, largest_z, settings, window_statistics};
+use crate::support::{MapAssets, closed_box, full_frame, largest_z, mean_and_error, settings, window_statistics};
 use glam::DVec3;
 use lux_common::estimator::Estimator;
 use lux_common::render::render_unit;
@@ -86,6 +86,9 @@ fn brute_and_nee_agree_with_mesh_quad_and_sphere_lights() {
     let brute = stats(&scene, Estimator::Brute, 16);
     let z = largest_z(&brute, &stats(&scene, Estimator::Nee, 4));
     assert!(z < 4.5, "brute and NEE differ with three kinds of light: largest |z| = {z:.2}");
+    // Light paths start uniformly by area on each kind of light (`Shape::sample_area`).
+    let z = largest_z(&brute, &stats(&scene, Estimator::Connect, 4));
+    assert!(z < 4.5, "brute and connect differ with three kinds of light: largest |z| = {z:.2}");
     // Power: the mesh light 30 % brighter is caught (it holds a smaller share
     // of the light than the default scene's one emitter, hence 30 %, not 10 %).
     let mut brighter = spec.clone();
@@ -93,4 +96,110 @@ fn brute_and_nee_agree_with_mesh_quad_and_sphere_lights() {
     brighter.objects[mesh_light].material = MaterialSpec::Emitter { radiance: [10.4, 9.1, 7.8] };
     let z = largest_z(&brute, &stats(&brighter.validate_with(&assets).expect("valid"), Estimator::Nee, 4));
     assert!(z > 4.5, "a 30 % brighter mesh light went unnoticed: largest |z| = {z:.2}");
+}
+
+/// Each channel's energy per sample, from `spp` samples per pixel, in each
+/// of `windows` (bin ranges) of a frame's energy curve.
+fn statistics_in(windows: &[(usize, usize)], curve: &[[f64; 3]], spp: u64) -> Vec<f64> {
+    let mut stats = Vec::with_capacity(3 * windows.len());
+    for &(lo, hi) in windows {
+        for c in 0..3 {
+            stats.push(curve[lo..hi].iter().map(|rgb| rgb[c]).sum::<f64>() / spp as f64);
+        }
+    }
+    stats
+}
+
+/// Six windows of the default 200 bins, finer than [`window_statistics`]'s
+/// after the first arrival (bin ~100), where light by way of a second and
+/// third surface arrives: a connection deposited at the wrong optical
+/// length moves energy between them.
+const FINE_WINDOWS: [(usize, usize); 6] = [(0, 100), (100, 110), (110, 120), (120, 135), (135, 150), (150, 200)];
+
+fn fine_batch_statistics(scene: &Scene, estimator: Estimator, batches: u64, batch_spp: u64) -> Vec<Vec<f64>> {
+    let s = settings(RenderSettingsSpec {
+        width: 40,
+        height: 30,
+        spp: batches * batch_spp,
+        estimator,
+        ..Default::default()
+    });
+    (0..batches)
+        .map(|b| {
+            let curve =
+                render_unit(scene, &s, &full_frame(&s, b * batch_spp, batch_spp)).expect("render").sum_over_pixels();
+            statistics_in(&FINE_WINDOWS, &curve, batch_spp)
+        })
+        .collect()
+}
+
+/// NEE and NEE with light-vertex connections agree on the default scene,
+/// whose emitter hangs 1 cm under the ceiling (the spot the connections
+/// are for), 64 batches × 4 spp each at 40 × 30; |z| < 4.5 over the 18
+/// statistics (family false-alarm rate ≈ 6e-4 with 63 degrees of freedom).
+/// Power: a 10 % brighter emitter under `connect` is caught.
+#[test]
+fn nee_and_connect_agree_on_default_scene() {
+    let scene = Scene::gilded_room();
+    let nee = fine_batch_statistics(&scene, Estimator::Nee, 64, 4);
+    let connect = fine_batch_statistics(&scene, Estimator::Connect, 64, 4);
+    let z = largest_z(&nee, &connect);
+    assert!(z < 4.5, "NEE and connect differ: largest |z| = {z:.2}");
+
+    let mut brighter = gilded_room_spec();
+    let emitter =
+        brighter.objects.iter_mut().find(|o| matches!(o.material, MaterialSpec::Emitter { .. })).expect("emitter");
+    emitter.material = MaterialSpec::Emitter { radiance: (DVec3::new(50.0, 38.0, 18.0) * 1.1).to_array() };
+    let z = largest_z(&nee, &fine_batch_statistics(&brighter.validate().expect("valid"), Estimator::Connect, 64, 4));
+    assert!(z > 4.5, "a 10 % brighter emitter went unnoticed under connect: largest |z| = {z:.2}");
+}
+
+/// The same in the closed box, with the glass sphere (no connection is
+/// made from inside it), fuzzy metal and quad walls the default scene
+/// lacks; 20 × 20, 48 batches × 4 spp each, 600 bins of 100 ps (every
+/// arrival inside). The camera sees the light 0.5 m away (bin ~17), so
+/// the windows are bins 0–20, 20–30, 30–45, 45–70 and 70–600; |z| < 4.5
+/// over the 15 statistics.
+#[test]
+fn nee_and_connect_agree_in_the_closed_box() {
+    let scene = closed_box();
+    let windows = [(0, 20), (20, 30), (30, 45), (45, 70), (70, 600)];
+    let stats = |estimator| -> Vec<Vec<f64>> {
+        let s = settings(RenderSettingsSpec {
+            width: 20,
+            height: 20,
+            spp: 48 * 4,
+            bins: 600,
+            dt_ps: 100.0,
+            estimator,
+            ..Default::default()
+        });
+        (0..48)
+            .map(|b| {
+                let curve = render_unit(&scene, &s, &full_frame(&s, b * 4, 4)).expect("render").sum_over_pixels();
+                statistics_in(&windows, &curve, 4)
+            })
+            .collect()
+    };
+    let z = largest_z(&stats(Estimator::Nee), &stats(Estimator::Connect));
+    assert!(z < 4.5, "NEE and connect differ in the closed box: largest |z| = {z:.2}");
+}
+
+/// What the connections are for: on the default scene the light that
+/// reaches the camera after the first arrival (bins 120–199) is far less
+/// noisy with them at the same samples per pixel. The batches' spread of
+/// that energy must be at most 0.8 of NEE's. Measured with these fixed
+/// seeds: 0.59; with `connection_pdf` returning zero (no connection
+/// counts, NEE's weights as before), 1.04, and this test fails. Each spread,
+/// from 64 batches, is known to ~9 %.
+#[test]
+fn connect_lowers_the_noise_of_light_from_the_spot_above_the_emitter() {
+    let scene = Scene::gilded_room();
+    let spread = |estimator| {
+        let late: Vec<f64> =
+            fine_batch_statistics(&scene, estimator, 64, 4).iter().map(|s| s[9..].iter().sum()).collect();
+        mean_and_error(&late).1
+    };
+    let ratio = spread(Estimator::Connect) / spread(Estimator::Nee);
+    assert!(ratio < 0.8, "connect's spread is {ratio:.3} of NEE's");
 }

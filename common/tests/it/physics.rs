@@ -90,7 +90,7 @@ fn energy_curve_matches_independent_renderer() {
 #[test]
 fn sum_over_bins_equals_steady_state() {
     let scene = closed_box();
-    for estimator in [Estimator::Nee, Estimator::Brute] {
+    for estimator in [Estimator::Nee, Estimator::Connect, Estimator::Brute] {
         for pulse in [PulseShape::Gaussian, PulseShape::Box, PulseShape::Delta] {
             let s = settings(RenderSettingsSpec {
                 width: 24,

@@ -58,7 +58,7 @@ pub struct JobArgs {
     /// Pulse profile.
     #[arg(long, env = "LUX_PULSE", value_enum, default_value_t = settings().pulse.into())]
     pub pulse: PulseArg,
-    /// Estimator: next-event estimation with MIS, or brute force.
+    /// Estimator: next-event estimation with MIS (nee), NEE with light-vertex connections (connect), or brute force.
     #[arg(long, env = "LUX_ESTIMATOR", value_enum, default_value_t = settings().estimator.into())]
     pub estimator: EstimatorArg,
     /// Maximum path segments from the camera (max_depth − 1 bounces).
@@ -97,6 +97,7 @@ pub enum PulseArg {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum EstimatorArg {
     Nee,
+    Connect,
     Brute,
 }
 
@@ -130,6 +131,7 @@ impl From<Estimator> for EstimatorArg {
     fn from(e: Estimator) -> EstimatorArg {
         match e {
             Estimator::Nee => EstimatorArg::Nee,
+            Estimator::Connect => EstimatorArg::Connect,
             Estimator::Brute => EstimatorArg::Brute,
         }
     }
@@ -139,6 +141,7 @@ impl From<EstimatorArg> for Estimator {
     fn from(arg: EstimatorArg) -> Estimator {
         match arg {
             EstimatorArg::Nee => Estimator::Nee,
+            EstimatorArg::Connect => Estimator::Connect,
             EstimatorArg::Brute => Estimator::Brute,
         }
     }
