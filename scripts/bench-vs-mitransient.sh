@@ -7,7 +7,9 @@
 #
 # Environment: SIZES (default "64x48 160x120"), SPPS_64x48 (default
 # "16 64 256 1024"), SPPS_160x120 (default "16 64 256"), REF_SPP_64x48
-# (default 8192), REF_SPP_160x120 (default 1024).
+# (default 8192), REF_SPP_160x120 (default 1024), LUX_ESTIMATORS (default
+# "nee connect": lux runs with each; the nee runs are labelled "lux", the
+# others "lux-ESTIMATOR").
 #
 # Installs mitsuba and mitransient from PyPI into target/mitransient-venv and
 # Debian's libLLVM 19 (Dr.Jit needs LLVM ≥ 15; Debian's 15 aborts compiling
@@ -49,13 +51,13 @@ runs="$work/runs.jsonl"
 : >"$runs"
 now() { date +%s.%N; }
 
-lux_run() { # W H SPP SEED SAMPLER OUT_NPY -> prints render_seconds and process seconds
+lux_run() { # W H SPP SEED SAMPLER OUT_NPY [ESTIMATOR] -> prints render_seconds and process seconds
   local out="$work/lux-out"
   rm -rf "$out"
   local t0 t1
   t0=$(now)
   "$lux" render --scene "$work/room.json" --width "$1" --height "$2" --spp "$3" --seed "$4" --sampler "$5" \
-    --out "$out" --no-video --quiet >/dev/null 2>>"$work/lux.log"
+    --estimator "${7:-nee}" --out "$out" --no-video --quiet >/dev/null 2>>"$work/lux.log"
   t1=$(now)
   "$py" "$helper" lux-volume "$out" "$6"
   local trace
@@ -92,14 +94,18 @@ for size in ${SIZES:-64x48 160x120}; do
   fi
   for round in $(seq 1 "$rounds"); do
     for spp in $spps; do
-      order="lux mitransient"
-      if [ $(((round + spp) % 2)) = 1 ]; then order="mitransient lux"; fi
+      luxes=""
+      for estimator in ${LUX_ESTIMATORS:-nee connect}; do
+        if [ "$estimator" = nee ]; then luxes="$luxes lux"; else luxes="$luxes lux-$estimator"; fi
+      done
+      order="$luxes mitransient"
+      if [ $(((round + spp) % 2)) = 1 ]; then order="mitransient $luxes"; fi
       for renderer in $order; do
-        if [ "$renderer" = lux ]; then
-          read -r trace process < <(lux_run "$w" "$h" "$spp" 1 sobol "$work/run.npy")
-        else
-          read -r trace process < <(mit_run "$w" "$h" "$spp" "$work/run")
-        fi
+        case "$renderer" in
+          lux) read -r trace process < <(lux_run "$w" "$h" "$spp" 1 sobol "$work/run.npy" nee) ;;
+          lux-*) read -r trace process < <(lux_run "$w" "$h" "$spp" 1 sobol "$work/run.npy" "${renderer#lux-}") ;;
+          *) read -r trace process < <(mit_run "$w" "$h" "$spp" "$work/run") ;;
+        esac
         errs=$("$py" "$helper" errors "$ref.npy" "$work/run.npy" "$w" "$h")
         echo "{\"renderer\": \"$renderer\", \"width\": $w, \"height\": $h, \"spp\": $spp, \"round\": $round, \"trace_s\": $trace, \"process_s\": $process, \"errors\": $errs}" | tee -a "$runs"
       done

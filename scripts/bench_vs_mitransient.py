@@ -268,13 +268,15 @@ def compare(runs_path):
         eff.setdefault((w, h), {}).setdefault(renderer, {})[spp] = (vol * math.sqrt(trace), wall * math.sqrt(trace), mps)
     print("\nlux / mitransient at equal spp: paths/s ratio, and equal-time error ratios "
           "(error × √tracing time; < 1 means lux has less error in the same time):\n")
-    print("| size | spp | paths/s ratio | error ratio, whole volume | error ratio, no-emitter pixels |")
-    print("|---|---:|---:|---:|---:|")
+    print("| size | lux | spp | paths/s ratio | error ratio, whole volume | error ratio, no-emitter pixels |")
+    print("|---|---|---:|---:|---:|---:|")
     for (w, h), by in sorted(eff.items()):
-        lux, mit = by.get("lux", {}), by.get("mitransient", {})
-        for spp in sorted(set(lux) & set(mit)):
-            print(f"| {w}×{h} | {spp} | {lux[spp][2] / mit[spp][2]:.2f} | {lux[spp][0] / mit[spp][0]:.2f} "
-                  f"| {lux[spp][1] / mit[spp][1]:.2f} |")
+        mit = by.get("mitransient", {})
+        for renderer in sorted(r for r in by if r.startswith("lux")):
+            lux = by[renderer]
+            for spp in sorted(set(lux) & set(mit)):
+                print(f"| {w}×{h} | {renderer} | {spp} | {lux[spp][2] / mit[spp][2]:.2f} "
+                      f"| {lux[spp][0] / mit[spp][0]:.2f} | {lux[spp][1] / mit[spp][1]:.2f} |")
 
 
 if __name__ == "__main__":

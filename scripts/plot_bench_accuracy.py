@@ -23,7 +23,7 @@ sigma = [r for r in rows if r["sweep"] == "sigma"]
 
 panels = 3 + (1 if dt else 0) + (1 if sigma else 0)
 fig, axes = plt.subplots(1, panels, figsize=(4.6 * panels, 4.2))
-colours = {"brute": "tab:red", "nee": "tab:blue"}
+colours = {"brute": "tab:red", "nee": "tab:blue", "connect": "tab:green"}
 styles = {"independent": "-", "sobol": "--"}
 
 for ax, column, title in [
