@@ -7,7 +7,7 @@
 //! into arrival times and bins; the integrator knows nothing about time bins.
 
 use crate::estimator::PathSettings;
-use crate::light_path::{LightVertex, area_pdf, connection_pdf, power_heuristic3, trace_light_vertex};
+use crate::light_path::{LightPathSample, LightVertex, area_pdf, connection_pdf, power_heuristic3, trace_light_vertex};
 use crate::material::{Lobe, Material, Rgb, ShadingPoint};
 use crate::ray::Ray;
 use crate::sampler::SampleStream;
@@ -51,7 +51,9 @@ pub fn trace_path(
     let estimator = settings.estimator;
     let has_lights = !scene.lights().is_empty();
     let connects = estimator.connects_light_vertices() && has_lights;
-    // Traced when the first vertex that can connect to it is reached.
+    // Drawn first, in the stream's best-stratified dimensions after the
+    // pixel's; traced when the first vertex that can connect to it is reached.
+    let light_sample = connects.then(|| LightPathSample::draw(stream));
     let mut light_vertex: Option<Option<LightVertex>> = None;
 
     let mut ray = primary;
@@ -142,7 +144,7 @@ pub fn trace_path(
         let connected =
             connects && medium_ior == 1.0 && depth + 2 <= settings.max_depth && object.material.has_diffuse_lobe();
         if connected {
-            let lv = *light_vertex.get_or_insert_with(|| trace_light_vertex(scene, stream));
+            let lv = light_sample.and_then(|u| *light_vertex.get_or_insert_with(|| trace_light_vertex(scene, u)));
             if let Some(lv) = lv {
                 if let Some(c) = connect(scene, &sp, &object.material, point, hit.hit.normal, &lv) {
                     emit(length_m + c.distance_m + lv.light_distance_m, beta * c.contribution);

@@ -24,7 +24,7 @@ use crate::sampler::SampleStream;
 use crate::sampling::{Frame, square_to_cosine_hemisphere};
 use crate::scene::Scene;
 use crate::shape::ShapeHit;
-use glam::DVec3;
+use glam::{DVec2, DVec3};
 use std::f64::consts::PI;
 
 /// Where a light path's first segment ended on a diffuse surface, and what
@@ -55,16 +55,29 @@ pub struct LightVertex {
     pub nee_pdf: f64,
 }
 
-/// Traces one light path of one segment: picks an emitter by power, a point
-/// on it uniformly by area and a direction cosine-weighted about its
-/// emitting normal, and returns the vertex where that ray first scatters
-/// diffusely. Always draws 5 dimensions, so the camera path's later draws
-/// do not depend on where the light path went.
-pub fn trace_light_vertex(scene: &Scene, stream: &mut SampleStream) -> Option<LightVertex> {
-    let pick = stream.next_f64();
-    let u_area = stream.next_2d();
-    let u_dir = stream.next_2d();
-    let choice = scene.pick_light(pick)?;
+/// The random numbers of one light path: which light, where on it, which way.
+#[derive(Debug, Clone, Copy)]
+pub struct LightPathSample {
+    pub pick: f64,
+    pub area: DVec2,
+    pub direction: DVec2,
+}
+
+impl LightPathSample {
+    /// Draws the light path's 5 dimensions from `stream`.
+    #[inline]
+    pub fn draw(stream: &mut SampleStream) -> LightPathSample {
+        LightPathSample { pick: stream.next_f64(), area: stream.next_2d(), direction: stream.next_2d() }
+    }
+}
+
+/// Traces one light path of one segment from `u`: picks an emitter by
+/// power, a point on it uniformly by area and a direction cosine-weighted
+/// about its emitting normal, and returns the vertex where that ray first
+/// scatters diffusely.
+pub fn trace_light_vertex(scene: &Scene, u: LightPathSample) -> Option<LightVertex> {
+    let (u_area, u_dir) = (u.area, u.direction);
+    let choice = scene.pick_light(u.pick)?;
     let light = &scene.objects()[choice.object as usize];
     let Material::Emitter { radiance } = light.material else {
         return None;
@@ -166,7 +179,7 @@ mod tests {
         let mut landed = 0u64;
         for i in 0..n {
             let mut stream = SampleStream::new(11, 0, i);
-            let Some(v) = trace_light_vertex(&scene, &mut stream) else { continue };
+            let Some(v) = trace_light_vertex(&scene, LightPathSample::draw(&mut stream)) else { continue };
             landed += 1;
             assert_eq!(v.object, 0);
             assert!(v.point.y.abs() < 1e-9);

@@ -189,8 +189,8 @@ fn nee_and_connect_agree_in_the_closed_box() {
 /// reaches the camera after the first arrival (bins 120–199) is far less
 /// noisy with them at the same samples per pixel. The batches' spread of
 /// that energy must be at most 0.8 of NEE's. Measured with these fixed
-/// seeds: 0.59; with `connection_pdf` returning zero (no connection
-/// counts, NEE's weights as before), 1.04, and this test fails. Each spread,
+/// seeds: 0.62; with `connection_pdf` returning zero (no connection
+/// counts, NEE's weights as before), 1.09, and this test fails. Each spread,
 /// from 64 batches, is known to ~9 %.
 #[test]
 fn connect_lowers_the_noise_of_light_from_the_spot_above_the_emitter() {
