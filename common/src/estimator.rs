@@ -20,9 +20,10 @@ pub enum Estimator {
     /// to the vertex of one light path per camera path (a point on an
     /// emitter and the diffuse surface its cosine-weighted ray lights
     /// first); the three strategies weighted by the power heuristic
-    /// (`light_path.rs`). Costs a ray and a shadow ray more per vertex than
-    /// `nee`, and finds light that reaches the walls by way of a brightly
-    /// lit spot, such as the ceiling above a small light, far more often.
+    /// (`light_path.rs`). Costs one ray more per path and one shadow ray
+    /// more per diffuse vertex than `nee`, and finds light that reaches the
+    /// walls by way of a brightly lit spot, such as the ceiling above a
+    /// small light, far more often.
     Connect,
 }
 

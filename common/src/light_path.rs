@@ -96,7 +96,7 @@ pub fn trace_light_vertex(scene: &Scene, u: LightPathSample) -> Option<LightVert
     let emit_pdf_area = choice.pdf * start.pdf_area;
     let at_light =
         ShapeHit { t_m: hit.hit.t_m, point: start.point, normal: start.normal, shading_normal: start.normal };
-    let nee_pdf = light.shape.pdf_toward(hit.hit.point, dir, &at_light) * choice.pdf;
+    let nee_pdf = light.shape.pdf_toward(hit.hit.point, -dir, &at_light) * choice.pdf;
     Some(LightVertex {
         point: hit.hit.point,
         object: hit.object,
@@ -124,9 +124,9 @@ pub fn area_pdf(bsdf_pdf_x: f64, cos_z_x: f64, distance_xz_m: f64) -> f64 {
 /// solid-angle pdf at z comparable with next-event estimation's and the
 /// BSDF's there (see the module's note): `emit_pdf_area` is p_emit(y),
 /// `cos_z_light` the cosine at z toward y and `area_pdf_z` is A
-/// ([`area_pdf`]). Zero where A is: the camera strategies cannot make the
-/// path, and it is the connection's alone. Every strategy's weight takes
-/// it from here, so the three always agree.
+/// ([`area_pdf`]). The camera strategies pass A = 0 where the previous
+/// vertex made no connection, and get 0. Every strategy's weight takes
+/// this pdf from here, so the three always agree.
 #[inline]
 pub fn connection_pdf(emit_pdf_area: f64, cos_z_light: f64, area_pdf_z: f64) -> f64 {
     if area_pdf_z > 0.0 { emit_pdf_area * cos_z_light.abs() / (PI * area_pdf_z) } else { 0.0 }
