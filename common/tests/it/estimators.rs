@@ -157,7 +157,7 @@ fn nee_and_connect_agree_on_default_scene() {
 /// The same in the closed box, with the glass sphere (no connection is
 /// made from inside it), fuzzy metal and quad walls the default scene
 /// lacks; 20 × 20, 48 batches × 4 spp each, 600 bins of 100 ps (every
-/// arrival inside). The camera sees the light 0.5 m away (bin ~17), so
+/// arrival inside). The camera sees the light 0.6 m away (bin ~20), so
 /// the windows are bins 0–20, 20–30, 30–45, 45–70 and 70–600; |z| < 4.5
 /// over the 15 statistics.
 #[test]
