@@ -6,8 +6,8 @@
 #   scripts/bench-vs-mitransient.sh [ROUNDS]        (default 3)
 #
 # Environment: SIZES (default "64x48 160x120"), SPPS_64x48 (default
-# "16 64 256 1024"), SPPS_160x120 (default "16 64 256"), REF_SPP_64x48
-# (default 8192), REF_SPP_160x120 (default 1024), LUX_ESTIMATORS (default
+# "16 64 256 1024"), SPPS_160x120 (default "16 64 256 1024"), REF_SPP_64x48
+# (default 8192), REF_SPP_160x120 (default 8192), LUX_ESTIMATORS (default
 # "nee connect": lux runs with each; the nee runs are labelled "lux", the
 # others "lux-ESTIMATOR").
 #
@@ -21,6 +21,8 @@
 # (render.json), mitransient's mi.render (JIT compilation included, Python
 # start-up and scene loading not); process time: the whole command, outputs
 # included. The scene and the pulse conversion are in bench_vs_mitransient.py.
+# Writes target/bench-vs-mitransient/runs.jsonl (every run), table.md (the
+# README's tables) and plot.png (error against tracing time, paths/s).
 set -euo pipefail
 rounds=${1:-3}
 root=$(cd "$(dirname "$0")/.." && pwd)
@@ -30,10 +32,10 @@ helper="$root/scripts/bench_vs_mitransient.py"
 work="$root/target/bench-vs-mitransient"
 mkdir -p "$work"
 
-if [ ! -x "$venv/bin/python" ] || ! "$venv/bin/pip" show --quiet mitransient mitsuba openexr >/dev/null 2>&1; then
+if [ ! -x "$venv/bin/python" ] || ! "$venv/bin/pip" show --quiet mitransient mitsuba openexr matplotlib >/dev/null 2>&1; then
   echo "installing mitsuba 3.9.1 and mitransient 1.3.1 into $venv"
   python3 -m venv "$venv"
-  "$venv/bin/pip" install --quiet mitsuba==3.9.1 mitransient==1.3.1 numpy openexr
+  "$venv/bin/pip" install --quiet mitsuba==3.9.1 mitransient==1.3.1 numpy openexr matplotlib
 fi
 export DRJIT_LIBLLVM_PATH="$llvm/root/usr/lib/x86_64-linux-gnu/libLLVM.so.19.1"
 if [ ! -f "$DRJIT_LIBLLVM_PATH" ]; then
@@ -78,9 +80,8 @@ for size in ${SIZES:-64x48 160x120}; do
   h=${size#*x}
   spps_var="SPPS_$size"
   ref_var="REF_SPP_$size"
-  default_spps="16 64 256"
-  default_ref=1024
-  if [ "$size" = 64x48 ]; then default_spps="16 64 256 1024"; default_ref=8192; fi
+  default_spps="16 64 256 1024"
+  default_ref=8192
   spps=${!spps_var:-$default_spps}
   ref_spp=${!ref_var:-$default_ref}
   ref="$work/ref-$size"
@@ -113,3 +114,4 @@ for size in ${SIZES:-64x48 160x120}; do
   done
 done
 "$py" "$helper" compare "$runs" | tee "$work/table.md"
+"$py" "$helper" plot "$runs" "$work/plot.png"

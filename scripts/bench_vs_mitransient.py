@@ -8,6 +8,7 @@ renderers, one mitransient render, and the error tables.
     bench_vs_mitransient.py reference A.npy B.npy W H OUT  averages two reference halves into OUT.npy (+ its noise)
     bench_vs_mitransient.py errors REF.npy RUN.npy W H     a run's errors against the reference, as JSON
     bench_vs_mitransient.py compare RUNS.jsonl             the table of paths/s and equal-time errors
+    bench_vs_mitransient.py plot RUNS.jsonl PNG            error versus tracing time and paths/s, one line per renderer
 
 The scene is the gilded room with rectangle walls (Mitsuba stores spheres in
 float32, which loses ~0.7 % of the indirect light on radius-1000 m sphere
@@ -279,6 +280,62 @@ def compare(runs_path):
                       f"| {lux[spp][0] / mit[spp][0]:.2f} | {lux[spp][1] / mit[spp][1]:.2f} |")
 
 
+def plot(runs_path, png):
+    """Error against tracing time (log-log; medians over rounds, one point per
+    spp) on the whole volume and on the no-emitter pixels, and camera paths/s
+    against spp; a row per size. Along a line the error falls as 1/√time, so
+    at equal time the lower line has the lower error."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import NullFormatter
+
+    runs = [json.loads(line) for line in open(runs_path)]
+    sizes = sorted({(r["width"], r["height"]) for r in runs})
+    renderers = sorted({r["renderer"] for r in runs})
+    colours = {"lux": "tab:blue", "lux-connect": "tab:green", "mitransient": "tab:orange"}
+    labels = {"lux": "lux --estimator nee (default)", "lux-connect": "lux --estimator connect"}
+    med = statistics.median
+    fig, axes = plt.subplots(len(sizes), 3, figsize=(14, 4.2 * len(sizes)), squeeze=False)
+    for row, (w, h) in zip(axes, sizes):
+        for renderer in renderers:
+            rs = [r for r in runs if (r["width"], r["height"], r["renderer"]) == (w, h, renderer)]
+            spps = sorted({r["spp"] for r in rs})
+            pts = []
+            for spp in spps:
+                g = [r for r in rs if r["spp"] == spp]
+                trace = med(r["trace_s"] for r in g)
+                pts.append((spp, trace, med(r["errors"]["volume"] for r in g), med(r["errors"]["wall"] for r in g)))
+            style = dict(marker="o", ms=4, color=colours.get(renderer, "k"), label=labels.get(renderer, renderer))
+            row[0].loglog([p[1] for p in pts], [p[2] for p in pts], **style)
+            row[1].loglog([p[1] for p in pts], [p[3] for p in pts], **style)
+            row[2].semilogx([p[0] for p in pts], [w * h * p[0] / p[1] / 1e6 for p in pts], **style)
+            for spp, trace, _, wall in pts:
+                row[1].annotate(f"{spp}", (trace, wall), textcoords="offset points", xytext=(4, 3), fontsize=7,
+                                color=colours.get(renderer, "k"))
+        for ax, title, ylabel in [
+            (row[0], "whole volume", "relative RMSE"),
+            (row[1], "pixels that do not see the emitter", "relative RMSE"),
+            (row[2], "camera paths per second", "M paths/s (tracing time)"),
+        ]:
+            ax.set_title(f"{w} × {h}: {title}", fontsize=10)
+            ax.set_ylabel(ylabel)
+            ax.grid(True, which="both", alpha=0.3)
+            ax.legend(fontsize=8)
+            ax.xaxis.set_minor_formatter(NullFormatter())  # minor labels of a short log axis overlap
+            ax.yaxis.set_minor_formatter(NullFormatter())
+        row[0].set_xlabel("tracing time, s")
+        row[1].set_xlabel("tracing time, s (points labelled with spp)")
+        row[2].set_xlabel("samples per pixel")
+        row[2].set_ylim(bottom=0)
+    fig.suptitle("lux and mitransient on the gilded room with rectangle walls, 2 cores "
+                 "(scripts/bench-vs-mitransient.sh)", fontsize=11)
+    fig.tight_layout()
+    fig.savefig(png, dpi=110)
+    print(f"wrote {png}")
+
+
 if __name__ == "__main__":
     cmd = sys.argv[1]
     if cmd == "scene":
@@ -293,5 +350,7 @@ if __name__ == "__main__":
         errors(sys.argv[2], sys.argv[3], int(sys.argv[4]), int(sys.argv[5]))
     elif cmd == "compare":
         compare(sys.argv[2])
+    elif cmd == "plot":
+        plot(sys.argv[2], sys.argv[3])
     else:
         sys.exit(__doc__)
