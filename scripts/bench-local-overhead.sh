@@ -24,7 +24,7 @@ one() { # BIN LABEL
 }
 for i in $(seq "$runs"); do
   one "$lux" after
-  [ -n "$before" ] && one "$before" before
+  if [ -n "$before" ]; then one "$before" before; fi
 done | tee "$tmp/log"
 med() { sort -n | awk '{a[NR]=$1} END {print (NR%2 ? a[(NR+1)/2] : (a[NR/2]+a[NR/2+1])/2)}'; }
 tr=$(awk '$1=="after"{print $7}' "$tmp/log" | med)

@@ -123,7 +123,7 @@ pub fn render(args: &RenderArgs, given: &clap::ArgMatches) -> anyhow::Result<()>
     };
     let total = summary.render_seconds + summary.finalize_seconds;
     eprintln!(
-        "job {} done in {total:.1} s (tracing {:.1} s, of which {:.1} s in the tracer; finalising {:.1} s)",
+        "job {} done in {total:.2} s (tracing {:.2} s, of which {:.2} s in the tracer; finalising {:.2} s)",
         summary.job_id, summary.render_seconds, summary.trace_seconds, summary.finalize_seconds
     );
     if summary.units_resumed > 0 {
