@@ -20,6 +20,13 @@ pub struct MergedVolume {
     sums: Vec<f64>,
     /// Units added, each once.
     units: Vec<bool>,
+    /// Pixels some unit has written (row-major). The first unit to reach a
+    /// pixel stores its values instead of adding them to the zeros: `sums`
+    /// is fresh zero pages, and an add reads a page before writing it,
+    /// which maps the shared zero page first and then takes a second fault
+    /// whose TLB flush interrupts the tracing threads on the other cores
+    /// (`perf`: 3 % of a 160 × 120 × 64 spp render's CPU time in those flushes).
+    touched: Vec<bool>,
 }
 
 impl MergedVolume {
@@ -40,6 +47,7 @@ impl MergedVolume {
             bins: bins as usize,
             sums: vec![0.0; width * height * bins as usize * 3],
             units: vec![false; store.units().len()],
+            touched: vec![false; width * height],
         })
     }
 
@@ -53,10 +61,12 @@ impl MergedVolume {
         let (t, stride, plane) = (hist.rect(), hist.pixel_stride(), self.width * self.height * 3);
         for (i, px) in hist.data().chunks_exact(stride).enumerate() {
             let (x, y) = (t.x0 as usize + i % t.width as usize, t.y0 as usize + i / t.width as usize);
+            let first = !std::mem::replace(&mut self.touched[y * self.width + x], true);
             for b in 0..self.bins {
                 let dst = &mut self.sums[b * plane + (y * self.width + x) * 3..][..3];
                 for (s, v) in dst.iter_mut().zip(&px[b * 3..b * 3 + 3]) {
-                    *s += v;
+                    // v + 0.0 is 0.0 + v to the bit (−0.0 included), without reading `s`.
+                    if first { *s = v + 0.0 } else { *s += v }
                 }
             }
         }

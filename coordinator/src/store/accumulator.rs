@@ -52,7 +52,13 @@ pub enum AccumulatorError {
 impl Accumulator {
     pub fn empty(header: AccumulatorHeader) -> Accumulator {
         let len = header.tile.pixel_count() * header.bin_count as usize * 3;
-        Accumulator { header, sums: vec![0.0; len] }
+        // Zeros written, not fresh zero pages (`vec!` asks for those): the
+        // merge's add reads each page before it writes it, and a page never
+        // touched then takes a second fault, whose TLB flush interrupts the
+        // tracing threads of a `lux render` (see `finalize::volume`).
+        let mut sums = Vec::with_capacity(len);
+        sums.resize(len, 0.0);
+        Accumulator { header, sums }
     }
 
     pub fn encode(&self) -> Vec<u8> {
