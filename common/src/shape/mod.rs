@@ -236,7 +236,7 @@ impl Shape {
                 let n = crate::sampling::square_to_uniform_sphere(u);
                 (s.center + n * s.radius, n)
             }
-            Shape::Quad(q) => (q.corner + q.edge_u * u.x + q.edge_v * u.y, q.normal),
+            Shape::Quad(q) => (q.point_at(u), q.normal),
             Shape::Disk(d) => (d.point_at(u), d.normal()),
             Shape::Mesh(m) => m.sample_point(u),
         };
@@ -389,9 +389,13 @@ impl Quad {
         Some(t)
     }
 
+    /// The point `u` maps to, uniformly by area.
+    fn point_at(&self, u: DVec2) -> DVec3 {
+        self.corner + self.edge_u * u.x + self.edge_v * u.y
+    }
+
     fn sample_toward(&self, reference: DVec3, u: DVec2) -> Option<ShapeSample> {
-        let point = self.corner + self.edge_u * u.x + self.edge_v * u.y;
-        area_sample(reference, point, self.normal, self.area_m2)
+        area_sample(reference, self.point_at(u), self.normal, self.area_m2)
     }
 
     fn pdf_toward(&self, wi: DVec3, hit: &ShapeHit) -> f64 {

@@ -1,17 +1,29 @@
 //! Brute force, next-event estimation and NEE with light-vertex connections agree (ARCHITECTURE.md, invariant 1).
 
-use crate::support::{MapAssets, closed_box, full_frame, largest_z, mean_and_error, settings, window_statistics};
+use crate::support::{
+    MapAssets, WINDOWS, closed_box, full_frame, largest_z, mean_and_error, settings, statistics_in, window_statistics,
+};
 use glam::DVec3;
 use lux_common::estimator::Estimator;
 use lux_common::render::render_unit;
 use lux_common::scene::{MaterialSpec, Scene, gilded_room_spec, sha256_hex};
 use lux_common::settings::RenderSettingsSpec;
 
-/// Per-batch statistics of a 40×30 render of the default scene: the energy
-/// of each channel in four time windows (bins 0–99, 100–119, 120–149,
-/// 150–199): before and through the direct arrival, the first bounces, the
-/// late tail.
-fn batch_statistics(scene: &Scene, estimator: Estimator, batches: u64, batch_spp: u64) -> Vec<Vec<f64>> {
+/// Six windows of the default 200 bins, finer than [`WINDOWS`] after the
+/// first arrival (bin ~100), where light by way of a second and third
+/// surface arrives: a connection deposited at the wrong optical length
+/// moves energy between them.
+const FINE_WINDOWS: [(usize, usize); 6] = [(0, 100), (100, 110), (110, 120), (120, 135), (135, 150), (150, 200)];
+
+/// Per-batch statistics of a 40×30 render of `scene`: the energy of each
+/// channel in each of `windows`.
+fn batch_statistics(
+    scene: &Scene,
+    estimator: Estimator,
+    batches: u64,
+    batch_spp: u64,
+    windows: &[(usize, usize)],
+) -> Vec<Vec<f64>> {
     let s = settings(RenderSettingsSpec {
         width: 40,
         height: 30,
@@ -23,9 +35,19 @@ fn batch_statistics(scene: &Scene, estimator: Estimator, batches: u64, batch_spp
         .map(|b| {
             let curve =
                 render_unit(scene, &s, &full_frame(&s, b * batch_spp, batch_spp)).expect("render").sum_over_pixels();
-            window_statistics(&curve, batch_spp)
+            statistics_in(windows, &curve, batch_spp)
         })
         .collect()
+}
+
+/// The default scene with its emitter 10 % brighter: what the agreement
+/// tests must tell apart.
+fn brighter_gilded_room() -> Scene {
+    let mut brighter = gilded_room_spec();
+    let emitter =
+        brighter.objects.iter_mut().find(|o| matches!(o.material, MaterialSpec::Emitter { .. })).expect("emitter");
+    emitter.material = MaterialSpec::Emitter { radiance: (DVec3::new(50.0, 38.0, 18.0) * 1.1).to_array() };
+    brighter.validate().expect("valid")
 }
 
 /// Sample counts: brute 64 batches × 16 spp, NEE 64 batches × 4 spp, at
@@ -37,17 +59,12 @@ fn batch_statistics(scene: &Scene, estimator: Estimator, batches: u64, batch_spp
 #[test]
 fn brute_and_nee_agree_on_default_scene() {
     let scene = Scene::gilded_room();
-    let brute = batch_statistics(&scene, Estimator::Brute, 64, 16);
-    let nee = batch_statistics(&scene, Estimator::Nee, 64, 4);
+    let brute = batch_statistics(&scene, Estimator::Brute, 64, 16, &WINDOWS);
+    let nee = batch_statistics(&scene, Estimator::Nee, 64, 4, &WINDOWS);
     let z = largest_z(&brute, &nee);
     assert!(z < 4.5, "brute and NEE differ: largest |z| = {z:.2}");
 
-    let mut brighter = gilded_room_spec();
-    let emitter =
-        brighter.objects.iter_mut().find(|o| matches!(o.material, MaterialSpec::Emitter { .. })).expect("emitter");
-    let radiance = DVec3::new(50.0, 38.0, 18.0) * 1.1;
-    emitter.material = MaterialSpec::Emitter { radiance: radiance.to_array() };
-    let nee_brighter = batch_statistics(&brighter.validate().expect("valid"), Estimator::Nee, 64, 4);
+    let nee_brighter = batch_statistics(&brighter_gilded_room(), Estimator::Nee, 64, 4, &WINDOWS);
     let z = largest_z(&brute, &nee_brighter);
     assert!(z > 4.5, "a 10 % brighter emitter went unnoticed: largest |z| = {z:.2}");
 }
@@ -98,41 +115,6 @@ fn brute_and_nee_agree_with_mesh_quad_and_sphere_lights() {
     assert!(z > 4.5, "a 30 % brighter mesh light went unnoticed: largest |z| = {z:.2}");
 }
 
-/// Each channel's energy per sample, from `spp` samples per pixel, in each
-/// of `windows` (bin ranges) of a frame's energy curve.
-fn statistics_in(windows: &[(usize, usize)], curve: &[[f64; 3]], spp: u64) -> Vec<f64> {
-    let mut stats = Vec::with_capacity(3 * windows.len());
-    for &(lo, hi) in windows {
-        for c in 0..3 {
-            stats.push(curve[lo..hi].iter().map(|rgb| rgb[c]).sum::<f64>() / spp as f64);
-        }
-    }
-    stats
-}
-
-/// Six windows of the default 200 bins, finer than [`window_statistics`]'s
-/// after the first arrival (bin ~100), where light by way of a second and
-/// third surface arrives: a connection deposited at the wrong optical
-/// length moves energy between them.
-const FINE_WINDOWS: [(usize, usize); 6] = [(0, 100), (100, 110), (110, 120), (120, 135), (135, 150), (150, 200)];
-
-fn fine_batch_statistics(scene: &Scene, estimator: Estimator, batches: u64, batch_spp: u64) -> Vec<Vec<f64>> {
-    let s = settings(RenderSettingsSpec {
-        width: 40,
-        height: 30,
-        spp: batches * batch_spp,
-        estimator,
-        ..Default::default()
-    });
-    (0..batches)
-        .map(|b| {
-            let curve =
-                render_unit(scene, &s, &full_frame(&s, b * batch_spp, batch_spp)).expect("render").sum_over_pixels();
-            statistics_in(&FINE_WINDOWS, &curve, batch_spp)
-        })
-        .collect()
-}
-
 /// NEE and NEE with light-vertex connections agree on the default scene,
 /// whose emitter hangs 1 cm under the ceiling (the spot the connections
 /// are for), 64 batches × 4 spp each at 40 × 30; |z| < 4.5 over the 18
@@ -141,16 +123,12 @@ fn fine_batch_statistics(scene: &Scene, estimator: Estimator, batches: u64, batc
 #[test]
 fn nee_and_connect_agree_on_default_scene() {
     let scene = Scene::gilded_room();
-    let nee = fine_batch_statistics(&scene, Estimator::Nee, 64, 4);
-    let connect = fine_batch_statistics(&scene, Estimator::Connect, 64, 4);
+    let nee = batch_statistics(&scene, Estimator::Nee, 64, 4, &FINE_WINDOWS);
+    let connect = batch_statistics(&scene, Estimator::Connect, 64, 4, &FINE_WINDOWS);
     let z = largest_z(&nee, &connect);
     assert!(z < 4.5, "NEE and connect differ: largest |z| = {z:.2}");
 
-    let mut brighter = gilded_room_spec();
-    let emitter =
-        brighter.objects.iter_mut().find(|o| matches!(o.material, MaterialSpec::Emitter { .. })).expect("emitter");
-    emitter.material = MaterialSpec::Emitter { radiance: (DVec3::new(50.0, 38.0, 18.0) * 1.1).to_array() };
-    let z = largest_z(&nee, &fine_batch_statistics(&brighter.validate().expect("valid"), Estimator::Connect, 64, 4));
+    let z = largest_z(&nee, &batch_statistics(&brighter_gilded_room(), Estimator::Connect, 64, 4, &FINE_WINDOWS));
     assert!(z > 4.5, "a 10 % brighter emitter went unnoticed under connect: largest |z| = {z:.2}");
 }
 
@@ -197,7 +175,7 @@ fn connect_lowers_the_noise_of_light_from_the_spot_above_the_emitter() {
     let scene = Scene::gilded_room();
     let spread = |estimator| {
         let late: Vec<f64> =
-            fine_batch_statistics(&scene, estimator, 64, 4).iter().map(|s| s[9..].iter().sum()).collect();
+            batch_statistics(&scene, estimator, 64, 4, &FINE_WINDOWS).iter().map(|s| s[9..].iter().sum()).collect();
         mean_and_error(&late).1
     };
     let ratio = spread(Estimator::Connect) / spread(Estimator::Nee);

@@ -30,9 +30,17 @@ pub fn mean_and_error(values: &[f64]) -> (f64, f64) {
 /// four time windows of the default 200 bins (0–99, 100–119, 120–149,
 /// 150–199: before, at and after the first arrival, and the tail).
 pub fn window_statistics(curve: &[[f64; 3]], spp: u64) -> Vec<f64> {
-    let windows = [(0, 100), (100, 120), (120, 150), (150, 200)];
-    let mut stats = Vec::with_capacity(12);
-    for (lo, hi) in windows {
+    statistics_in(&WINDOWS, curve, spp)
+}
+
+/// [`window_statistics`]'s time windows, bin ranges of the default 200 bins.
+pub const WINDOWS: [(usize, usize); 4] = [(0, 100), (100, 120), (120, 150), (150, 200)];
+
+/// Each channel's energy per sample, from `spp` samples per pixel, in each
+/// of `windows` (bin ranges) of a frame's energy curve.
+pub fn statistics_in(windows: &[(usize, usize)], curve: &[[f64; 3]], spp: u64) -> Vec<f64> {
+    let mut stats = Vec::with_capacity(3 * windows.len());
+    for &(lo, hi) in windows {
         for c in 0..3 {
             stats.push(curve[lo..hi].iter().map(|rgb| rgb[c]).sum::<f64>() / spp as f64);
         }
