@@ -1,5 +1,5 @@
 //! The local render: coordinator and worker in one process, through the same store as a cluster (traced units are merged
-//! directly, without the chunk round trip).
+//! directly, without the chunk round trip; a one-shard volume is merged in memory and written at checkpoints).
 
 use crate::finalize::{ExrPrecision, FinalReport, MergedVolume, MovieEncoder};
 use crate::job::JobSpec;
@@ -13,7 +13,13 @@ use lux_common::render::render_unit;
 use lux_common::scene::AssetResolver;
 use serde::Serialize;
 use std::path::PathBuf;
-use std::time::Instant;
+use std::time::{Duration, Instant};
+
+/// How often, at most, a render whose volume is merged in memory writes it
+/// to the store (`--checkpoint-seconds`): what a SIGKILL can cost it in
+/// tracing to redo. Each write is the whole volume (up to one 256 MiB
+/// shard), a fraction of a second every minute.
+pub const DEFAULT_CHECKPOINT_SECONDS: u64 = 60;
 
 #[derive(Debug, Clone)]
 pub struct LocalOptions {
@@ -29,6 +35,15 @@ pub struct LocalOptions {
     /// Trace a short pilot first and print how long tracing will take
     /// (`lux_common::estimate`) on stderr.
     pub estimate: bool,
+    /// While the volume is merged in memory (a fresh render of one shard),
+    /// the store is written at most this often, and when tracing stops
+    /// before the end (Ctrl-C, an error); zero writes it after every unit.
+    /// A larger or resumed render merges every unit into the store.
+    pub checkpoint_interval: Duration,
+    /// The store outlives a finished render (`--data`, `--keep-store`), so
+    /// a volume merged in memory is written whole before finalising; else
+    /// it is not written at the end at all (the store is about to go).
+    pub keep_store: bool,
 }
 
 /// A render stopped by [`LocalOptions::stop`]; the store keeps what was merged.
@@ -113,24 +128,50 @@ pub fn render_local(
     // about two tiles. The histogram is merged as is, rounded as its chunk
     // would be: encoding and decoding a ZIP'd EXR per unit was most of this
     // process's fixed cost and changed nothing in the store.
-    // A fresh one-shard render also keeps its volume in memory, so
-    // finalisation does not read the store back (it is still written, for a
-    // resume).
+    // A fresh one-shard render merges into a volume in memory instead,
+    // finalises from it, and writes the store only at checkpoints: merging
+    // every unit into the store (LZ4 and a write of its tile each time) took
+    // 12 % of a 160 × 120 render's CPU from the tracer.
     let volume = MergedVolume::for_job(job);
     let volume = std::thread::scope(|scope| -> anyhow::Result<Option<MergedVolume>> {
         let (sender, receiver) = std::sync::mpsc::sync_channel::<(Unit, TileHistogram)>(1);
         let ingester = scope.spawn(|| -> anyhow::Result<Option<MergedVolume>> {
             let mut volume = volume;
-            for (unit, mut hist) in receiver {
-                coordinator.merge_traced(&job.job.id, unit.index, &mut hist)?;
-                // The merge left the histogram rounded as the store added it,
-                // so the copy adds the very same values.
-                if let Some(v) = &mut volume {
-                    v.add(unit.index, &hist);
+            let mut written = Instant::now();
+            let merged = receiver.into_iter().try_for_each(|(unit, mut hist)| -> anyhow::Result<()> {
+                match &mut volume {
+                    Some(v) => {
+                        job.round_traced(unit.index, &mut hist)?;
+                        v.add(unit.index, &hist);
+                        tracing::debug!(unit = unit.index, "unit merged in memory");
+                        if written.elapsed() >= options.checkpoint_interval {
+                            v.checkpoint(job)?;
+                            written = Instant::now();
+                        }
+                    }
+                    None => {
+                        coordinator.merge_traced(&job.job.id, unit.index, &mut hist)?;
+                    }
                 }
                 bar.inc(1);
+                Ok(())
+            });
+            // Tracing ended: written unless the volume is whole and the
+            // store goes with the finished render. On an error, what was
+            // merged is written too, so a rerun resumes from it.
+            if let Some(v) = &mut volume
+                && (merged.is_err() || !v.holds_all() || options.keep_store)
+            {
+                let tiles = v.checkpoint(job);
+                match (&merged, tiles) {
+                    (Ok(()), tiles) => {
+                        tracing::debug!(tiles = tiles?, "volume written to the store");
+                    }
+                    (Err(_), Err(e)) => tracing::warn!(error = %e, "could not write the merged units to the store"),
+                    (Err(_), Ok(_)) => {}
+                }
             }
-            Ok(volume)
+            merged.map(|()| volume)
         });
         for unit in &missing {
             if options.stop.as_ref().is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed)) {
@@ -148,7 +189,8 @@ pub fn render_local(
         ingester.join().map_err(|_| anyhow::anyhow!("the ingest thread panicked"))?
     })?;
     let render_seconds = started.elapsed().as_secs_f64();
-    if !job.is_complete() && options.stop.as_ref().is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed)) {
+    let traced_all = job.is_complete() || volume.as_ref().is_some_and(MergedVolume::holds_all);
+    if !traced_all && options.stop.as_ref().is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed)) {
         bar.abandon();
         return Err(Interrupted { kept: job.progress().0, total }.into());
     }

@@ -37,6 +37,13 @@ pub struct RenderArgs {
     /// a store named by --data is always kept).
     #[arg(long = "keep-store", env = "LUX_KEEP_STORE")]
     pub keep_store: bool,
+    /// A fresh render whose volume fits one time-bin shard merges it in
+    /// memory and writes the store at most every this many seconds (and on
+    /// Ctrl-C or an error): a killed render redoes at most that much
+    /// tracing. 0 writes after every unit, as larger renders always do.
+    #[arg(long = "checkpoint-seconds", env = "LUX_CHECKPOINT_SECONDS", value_name = "SECONDS",
+          default_value_t = crate::local::DEFAULT_CHECKPOINT_SECONDS)]
+    pub checkpoint_seconds: u64,
 }
 
 /// A flag the first SIGINT or SIGTERM sets (the render stops after the unit
@@ -99,6 +106,8 @@ pub fn render(args: &RenderArgs, given: &clap::ArgMatches) -> anyhow::Result<()>
         progress_bar: !args.quiet && std::io::IsTerminal::is_terminal(&std::io::stderr()),
         stop: Some(interrupt_flag()?),
         estimate: true,
+        checkpoint_interval: std::time::Duration::from_secs(args.checkpoint_seconds),
+        keep_store: args.data.is_some() || args.keep_store,
     };
     let s = &spec.settings;
     eprintln!(
@@ -157,7 +166,7 @@ pub fn render(args: &RenderArgs, given: &clap::ArgMatches) -> anyhow::Result<()>
         "  {} frames in {out}/frames, linear EXR per bin in {out}/exr, steady image {out}/steady.exr",
         summary.report.frames
     );
-    if args.data.is_none() && !args.keep_store {
+    if !options.keep_store {
         // The store only serves a resume, and a finished render has none
         // left; it is the largest thing in OUT.
         let freed = crate::store::disk_bytes(&options.data);

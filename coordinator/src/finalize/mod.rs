@@ -141,10 +141,17 @@ pub fn finalize_from(
     precision: ExrPrecision,
     movie: MovieEncoder,
 ) -> Result<FinalReport, FinalizeError> {
+    // A volume in memory that holds every unit is complete; `lux render`
+    // writes it to the store only if the store outlives the render.
+    let in_memory = volume.and_then(|v| v.into_planes(store));
     let (done, total) = store.progress();
-    if done != total {
+    if in_memory.is_none() && done != total {
         return Err(FinalizeError::Incomplete { id: store.job.id.clone(), done, total });
     }
+    let dropped_contributions = match &in_memory {
+        Some(volume) => volume.dropped_contributions,
+        None => store.dropped()?,
+    };
     let settings = &store.job.settings;
     let frame = Frame {
         width: settings.width() as usize,
@@ -173,7 +180,7 @@ pub fn finalize_from(
     // the store again rather than held whole (memory stays at one shard), so
     // its frames come from the same values as a one-shard volume's.
     let mut kept = None;
-    let mut in_memory = volume.and_then(|v| v.into_planes(store));
+    let mut in_memory = in_memory.map(|v| v.planes);
     let from_memory = in_memory.is_some();
     for shard in 0..shards {
         let (first, count) = store.shard_range(shard);
@@ -218,7 +225,7 @@ pub fn finalize_from(
         steady_exposure: 0.0,
         energy_curve: energy,
         frames: frame.bins as usize,
-        dropped_contributions: store.dropped()?,
+        dropped_contributions,
         video: None,
         movie_error: None,
         video_command: String::new(),

@@ -423,6 +423,15 @@ impl JobStore {
     /// [`JobStore::ingest`] of that chunk. Same bookkeeping, same crash safety.
     /// `hist` is left rounded: what the store added.
     pub fn merge_traced(&self, unit_index: u32, hist: &mut TileHistogram) -> Result<Ingest, StoreError> {
+        let unit = self.round_traced(unit_index, hist)?;
+        self.merge(unit, hist)
+    }
+
+    /// Checks that `hist` is unit `unit_index`'s histogram and rounds it as
+    /// its chunk would carry it: what [`JobStore::merge_traced`] adds, and
+    /// what `lux render` adds to its volume in memory before a checkpoint
+    /// writes it ([`JobStore::replace_tile`]).
+    pub fn round_traced(&self, unit_index: u32, hist: &mut TileHistogram) -> Result<Unit, StoreError> {
         let unit = self.mergeable_unit(unit_index)?;
         if hist.rect() != unit.tile || hist.bins() != self.job.settings.bins().count() {
             return Err(StoreError::Chunk(ChunkError::Malformed(format!(
@@ -434,7 +443,52 @@ impl JobStore {
             ))));
         }
         round_as_chunk(hist)?;
-        self.merge(unit, hist)
+        Ok(unit)
+    }
+
+    /// Replaces tile `tile`'s accumulator with `sums` (a tile histogram's
+    /// layout) over the sorted `units`, whose dropped contributions number
+    /// `dropped`, and counts those units as merged: how `lux render` writes
+    /// the volume it merged in memory (`finalize::MergedVolume::checkpoint`).
+    /// Only for a job of one shard, and the file may only grow: one listing a
+    /// unit that `units` lacks is refused, as that unit would be lost.
+    pub fn replace_tile(&self, tile: usize, units: Vec<u32>, dropped: u64, sums: Vec<f64>) -> Result<(), StoreError> {
+        let refuse = |reason: String| Err(StoreError::Checkpoint { tile, reason });
+        if self.shard_count() != 1 || tile >= self.job.tile_count() as usize {
+            return refuse(format!("the job has {} shards and {} tiles", self.shard_count(), self.job.tile_count()));
+        }
+        let header = AccumulatorHeader { units, dropped, ..self.empty_header(0, tile) };
+        if sums.len() != header.tile.pixel_count() * header.bin_count as usize * 3 {
+            return refuse(format!("{} sums for a {:?} × {} bins tile", sums.len(), header.tile, header.bin_count));
+        }
+        let tiles = self.job.tile_count() as usize;
+        if let Some(u) = header.units.iter().find(|&&u| u as usize >= self.units.len() || u as usize % tiles != tile) {
+            return refuse(format!("unit {u} is not one of this tile's"));
+        }
+        if !header.units.is_sorted_by(|a, b| a < b) {
+            return refuse("the units are not listed once each, ascending".into());
+        }
+        let _guard = self.tile_locks[tile].lock().expect("lock");
+        let path = self.accumulator_path(0, tile);
+        match fs::File::open(&path) {
+            Ok(file) => {
+                let stored = Accumulator::read_header(std::io::BufReader::new(file))
+                    .map_err(|source| StoreError::Accumulator { path: path.clone(), source })?;
+                self.check_stored_header(0, tile, &stored, path.clone())?;
+                if let Some(u) = stored.units.iter().find(|u| header.units.binary_search(u).is_err()) {
+                    return refuse(format!("the stored accumulator holds unit {u}, which the new sums lack"));
+                }
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(source) => return Err(StoreError::Io { path, source }),
+        }
+        let units = header.units.clone();
+        replace_file(&path, &Accumulator { header, sums }.encode())?;
+        let mut done = self.done.lock().expect("lock");
+        for u in units {
+            done.set(u as usize);
+        }
+        Ok(())
     }
 
     fn mergeable_unit(&self, unit_index: u32) -> Result<Unit, StoreError> {

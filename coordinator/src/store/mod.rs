@@ -59,6 +59,8 @@ pub enum StoreError {
     ForeignAccumulator { path: PathBuf },
     #[error("{path}: job record is unreadable: {reason}")]
     Record { path: PathBuf, reason: String },
+    #[error("writing tile {tile}'s sums from memory: {reason}")]
+    Checkpoint { tile: usize, reason: String },
 }
 
 impl StoreError {

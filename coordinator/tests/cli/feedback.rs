@@ -3,9 +3,7 @@
 use crate::http::{TestServer, rejected};
 use crate::support::*;
 use lux_coordinator::service::ServerConfig;
-use std::io::{BufRead, BufReader};
 use std::process::Stdio;
-use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 #[rustfmt::skip]
@@ -72,18 +70,6 @@ fn help_documents_the_log_variable() {
 }
 
 /// Collects a child's stderr lines.
-fn collect(child: &mut std::process::Child) -> Arc<Mutex<Vec<String>>> {
-    let lines = Arc::new(Mutex::new(Vec::new()));
-    let stderr = child.stderr.take().expect("stderr");
-    let sink = lines.clone();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-            sink.lock().expect("lock").push(line);
-        }
-    });
-    lines
-}
-
 /// With LUX_LOG unset, the coordinator logs a job's start, its progress
 /// and its end, and the worker each unit with its job and rate.
 #[test]
@@ -97,7 +83,7 @@ fn the_services_log_jobs_and_units_at_info() {
         .stderr(Stdio::piped())
         .spawn()
         .expect("coordinator");
-    let coordinator_log = collect(&mut coordinator);
+    let coordinator_log = collect_stderr(&mut coordinator);
     let _coordinator = Proc(coordinator);
     let up = std::time::Instant::now();
     while client(port).health().is_err() {
@@ -110,11 +96,11 @@ fn the_services_log_jobs_and_units_at_info() {
         .stderr(Stdio::piped())
         .spawn()
         .expect("worker");
-    let worker_log = collect(&mut worker);
+    let worker_log = collect_stderr(&mut worker);
     let _worker = Proc(worker);
     let job = crate::cluster::submit(port, TINY);
     wait_done(port, &job, Duration::from_secs(120));
-    let has = |log: &Arc<Mutex<Vec<String>>>, needles: &[&str]| {
+    let has = |log: &std::sync::Mutex<Vec<String>>, needles: &[&str]| {
         log.lock().expect("lock").iter().any(|l| needles.iter().all(|n| l.contains(n)))
     };
     let waited = std::time::Instant::now();
@@ -129,32 +115,35 @@ fn the_services_log_jobs_and_units_at_info() {
 }
 
 /// A real SIGINT mid-render: `lux render` says how many units it kept and
-/// how to resume, exits 130, and writes no outputs (resuming from the
-/// store is ARCHITECTURE.md invariant 3, tested in local_render.rs).
+/// how to resume, exits 130, and writes no outputs. Its volume is merged in
+/// memory (one shard), so nothing is in the store until it stops: what it
+/// kept is what it wrote then (resuming from it: local_render.rs).
 #[test]
 fn ctrl_c_on_render_says_what_was_kept_and_exits_130() {
     #[rustfmt::skip]
     let flags: &[&str] = &["--width", "64", "--height", "48", "--tile", "16", "--spp", "400", "--batch-spp", "1", "--bins", "8", "--dt-ps", "500", "--threads", "1", "--no-video", "--quiet"];
     let dir = temp_dir("feedback-sigint");
     let out = dir.join("out");
-    let child = lux().args(flags).arg("--out").arg(&out).stderr(Stdio::piped()).spawn().expect("lux render");
+    let child = lux()
+        .args(flags)
+        .arg("--out")
+        .arg(&out)
+        .env("LUX_LOG", "lux_coordinator::local=debug")
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("lux render");
     let mut child = Proc(child);
-    // Wait until some unit is merged (an accumulator exists), then interrupt.
-    let started = std::time::Instant::now();
-    while count_files(&out.join(".lux-store"), "acc") == 0 {
-        assert!(started.elapsed() < Duration::from_secs(60), "no unit merged in 60 s");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let lines = collect_stderr(&mut child.0);
+    wait_for_lines(&mut child.0, &lines, "unit merged in memory", 1);
     let kill = std::process::Command::new("kill").args(["-INT", &child.0.id().to_string()]).status().expect("kill");
     assert!(kill.success());
     let output = child.0.wait().expect("exit");
-    let mut stderr = String::new();
-    std::io::Read::read_to_string(&mut child.0.stderr.take().expect("stderr"), &mut stderr).expect("stderr");
-    assert_eq!(output.code(), Some(130), "{stderr}");
-    let line = stderr.lines().find(|l| l.starts_with("interrupted: ")).unwrap_or_else(|| panic!("{stderr}"));
+    let line = line_starting(&lines, "interrupted: ");
+    assert_eq!(output.code(), Some(130), "{:?}", lines.lock());
     assert!(line.ends_with(" of 4800 units kept; run the same command again to resume"), "{line}");
     let kept: usize = line["interrupted: ".len()..].split(' ').next().expect("n").parse().expect("a count");
     assert!(kept > 0 && kept < 4800, "{line}");
+    assert!(count_files(&out.join(".lux-store"), "acc") > 0, "the kept units were not written");
     assert_eq!(count_files(&out, "png"), 0, "an interrupted render writes no outputs");
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -1,6 +1,6 @@
-//! `lux render` in one process: outputs, bad input, and resume after SIGKILL.
+//! `lux render` in one process: outputs, bad input, its checkpoints, and resume after SIGKILL and Ctrl-C.
 
-use crate::support::{count_files, lux, read_volume, temp_dir};
+use crate::support::{collect_stderr, count_files, line_starting, lux, read_volume, temp_dir, wait_for_lines};
 use std::process::Stdio;
 use std::time::{Duration, Instant};
 
@@ -68,10 +68,15 @@ fn bad_settings_are_named() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// SMALL with 32 spp in one thread: 144 units, long enough to stop midway.
+#[rustfmt::skip]
+const SLOWER: &[&str] = &["--width", "48", "--height", "36", "--tile", "16", "--spp", "32", "--batch-spp", "2", "--bins", "60", "--dt-ps", "100", "--threads", "1", "--no-video", "--quiet"];
+
 /// ARCHITECTURE.md invariant 3 (resume) for the local driver: SIGKILL mid-render, run the
 /// same command again, and the movie equals an uninterrupted render's
 /// exactly (units are merged in plan order either way, so even the float
-/// summation order is the same).
+/// summation order is the same). `--checkpoint-seconds 0`: the volume in
+/// memory is written after every unit, so the kill finds units to resume.
 #[test]
 fn killed_render_resumes_to_the_same_movie() {
     let dir = temp_dir("resume");
@@ -80,7 +85,14 @@ fn killed_render_resumes_to_the_same_movie() {
 
     let out = dir.join("resumed");
     let store = out.join(".lux-store");
-    let mut child = lux().args(SMALL).arg("--out").arg(&out).stderr(Stdio::null()).spawn().expect("spawn lux");
+    let mut child = lux()
+        .args(SMALL)
+        .args(["--checkpoint-seconds", "0"])
+        .arg("--out")
+        .arg(&out)
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn lux");
     // Kill once some, but not all, accumulators exist.
     let started = Instant::now();
     loop {
@@ -102,6 +114,72 @@ fn killed_render_resumes_to_the_same_movie() {
     assert!(output.status.success());
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(stderr.contains("resumed:"), "the second run did not resume: {stderr}");
+    assert_eq!(read_volume(&out), read_volume(&reference));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Starts `lux render SLOWER` into `out` (its merges logged) and returns it
+/// once `units` units are merged in memory, with its stderr lines.
+fn slower_render_after(out: &std::path::Path, units: usize) -> (crate::support::Proc, ChildLines) {
+    let mut child = crate::support::Proc(
+        lux()
+            .args(SLOWER)
+            .arg("--out")
+            .arg(out)
+            .env("LUX_LOG", "lux_coordinator::local=debug")
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("spawn lux"),
+    );
+    let lines = collect_stderr(&mut child.0);
+    wait_for_lines(&mut child.0, &lines, "unit merged in memory", units);
+    (child, lines)
+}
+
+type ChildLines = std::sync::Arc<std::sync::Mutex<Vec<String>>>;
+
+/// A fresh one-shard render merges in memory and writes the store only at
+/// its checkpoints (every 60 s by default): SIGKILLed before the first, it
+/// has left nothing in the store, and the rerun traces everything again to
+/// the same movie. Fails if every unit is still written as it is merged.
+#[test]
+fn a_render_killed_before_its_first_checkpoint_redoes_every_unit() {
+    let dir = temp_dir("killed-before-checkpoint");
+    let reference = dir.join("reference");
+    assert!(lux().args(SLOWER).arg("--out").arg(&reference).status().expect("run lux").success());
+    let out = dir.join("killed");
+    let (mut child, _) = slower_render_after(&out, 10);
+    child.0.kill().expect("SIGKILL");
+    child.0.wait().expect("reap");
+    assert_eq!(count_files(&out.join(".lux-store"), "acc"), 0, "units were written before the first checkpoint");
+    let output = lux().args(SLOWER).arg("--out").arg(&out).output().expect("rerun lux");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "{stderr}");
+    assert!(!stderr.contains("resumed:"), "nothing was written, yet the rerun resumed: {stderr}");
+    assert_eq!(read_volume(&out), read_volume(&reference));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Ctrl-C (a real SIGINT) writes the units merged in memory before the
+/// render exits: the rerun resumes exactly those, and its movie equals an
+/// uninterrupted render's.
+#[test]
+fn ctrl_c_writes_the_units_merged_in_memory_and_the_rerun_resumes_them() {
+    let dir = temp_dir("ctrl-c-resume");
+    let reference = dir.join("reference");
+    assert!(lux().args(SLOWER).arg("--out").arg(&reference).status().expect("run lux").success());
+    let out = dir.join("interrupted");
+    let (mut child, lines) = slower_render_after(&out, 10);
+    let kill = std::process::Command::new("kill").args(["-INT", &child.0.id().to_string()]).status().expect("kill");
+    assert!(kill.success());
+    assert_eq!(child.0.wait().expect("exit").code(), Some(130));
+    let line = line_starting(&lines, "interrupted: ");
+    let kept: usize = line["interrupted: ".len()..].split(' ').next().expect("n").parse().expect("a count");
+    assert!((10..144).contains(&kept), "{line}");
+    let output = lux().args(SLOWER).arg("--out").arg(&out).output().expect("rerun lux");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "{stderr}");
+    assert!(stderr.contains(&format!("resumed: {kept} of 144 units")), "{line}, then: {stderr}");
     assert_eq!(read_volume(&out), read_volume(&reference));
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -231,6 +309,81 @@ fn a_traced_unit_merges_to_what_its_chunk_would() {
         }
     }
     assert!(nonzero > 0, "the comparison saw only zeros");
+}
+
+/// A one-shard volume merged in memory (`lux render`) is written to the
+/// store at checkpoints; the store must then hold what merging each unit
+/// into it would have made (the same sums to the bit, unit lists, dropped
+/// counts and file bytes), whether the checkpoints come after every unit,
+/// midway, or only at the end.
+#[test]
+fn a_checkpoint_writes_what_merging_each_unit_would() {
+    use lux_coordinator::finalize::MergedVolume;
+    let each = job_in_shards("checkpoint-each", 12);
+    let units = each.units().to_vec();
+    assert_eq!((each.shard_count(), units.len(), each.job.tile_count()), (1, 4, 2));
+    let mut hists: Vec<_> = units
+        .iter()
+        .map(|u| lux_common::render::render_unit(&each.job.scene, &each.job.settings, u).expect("render"))
+        .collect();
+    hists[1].dropped = 3; // must reach tile 1's header
+    for (unit, hist) in units.iter().zip(&hists) {
+        each.merge_traced(unit.index, &mut hist.clone()).expect("merge");
+    }
+    let acc_file = |job: &lux_coordinator::store::JobStore, tile: usize| {
+        std::fs::read(job.dir().join("acc").join("s00000").join(format!("t{tile:06}.acc"))).expect("accumulator")
+    };
+    for (case, checkpoints) in [&[0, 1, 2, 3][..], &[1, 3], &[3]].into_iter().enumerate() {
+        let job = job_in_shards(&format!("checkpoint-{case}"), 12);
+        let mut volume = MergedVolume::for_job(&job).expect("a fresh one-shard job keeps its volume");
+        for (i, (unit, hist)) in units.iter().zip(&hists).enumerate() {
+            let mut hist = hist.clone();
+            job.round_traced(unit.index, &mut hist).expect("round");
+            volume.add(unit.index, &hist);
+            if checkpoints.contains(&i) {
+                volume.checkpoint(&job).expect("checkpoint");
+                assert_eq!(job.progress().0, i + 1, "case {case}: a checkpoint after unit {i}");
+            } else if i == 0 {
+                assert_eq!(job.progress().0, 0, "case {case}: written before a checkpoint");
+            }
+        }
+        assert!(job.is_complete());
+        assert_eq!(volume.checkpoint(&job).expect("nothing new"), 0, "an unchanged tile was written again");
+        let mut nonzero = 0;
+        for tile in 0..2 {
+            let a = each.read_accumulator(0, tile).expect("read").expect("merged accumulator");
+            let b = job.read_accumulator(0, tile).expect("read").expect("checkpointed accumulator");
+            assert_eq!(a.header, b.header, "case {case} tile {tile}");
+            assert!(a.sums.iter().zip(&b.sums).all(|(x, y)| x.to_bits() == y.to_bits()), "case {case} tile {tile}");
+            assert!(acc_file(&each, tile) == acc_file(&job, tile), "case {case} tile {tile}: the files differ");
+            nonzero += a.sums.iter().filter(|v| **v != 0.0).count();
+        }
+        assert!(nonzero > 0, "the comparison saw only zeros");
+        assert_eq!(job.dropped().expect("dropped"), 3);
+    }
+}
+
+/// A checkpoint never replaces a tile's file with sums that lack a unit
+/// the file holds (that unit would be lost): refused, naming the unit, and
+/// nothing changes.
+#[test]
+fn a_checkpoint_that_would_lose_a_stored_unit_is_refused_and_changes_nothing() {
+    use lux_coordinator::finalize::MergedVolume;
+    let job = job_in_shards("checkpoint-guard", 12);
+    let mut volume = MergedVolume::for_job(&job).expect("a fresh one-shard job keeps its volume");
+    let render =
+        |u: usize| lux_common::render::render_unit(&job.job.scene, &job.job.settings, &job.units()[u]).expect("render");
+    // Unit 2 (tile 0's second batch) merged into the store behind the volume's back.
+    job.merge_traced(2, &mut render(2)).expect("merge");
+    let path = job.dir().join("acc").join("s00000").join("t000000.acc");
+    let before = std::fs::read(&path).expect("tile 0's accumulator");
+    let mut hist = render(0);
+    job.round_traced(0, &mut hist).expect("round");
+    volume.add(0, &hist);
+    let err = volume.checkpoint(&job).expect_err("would lose unit 2");
+    assert!(err.to_string().contains("holds unit 2, which the new sums lack"), "{err}");
+    assert_eq!(std::fs::read(&path).expect("read"), before);
+    assert!(!job.is_done(0));
 }
 
 /// A traced sum a chunk could not carry (beyond f32) is refused as its

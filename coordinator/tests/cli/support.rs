@@ -65,6 +65,45 @@ pub fn count_files(dir: &Path, ext: &str) -> usize {
         .sum()
 }
 
+/// The lines `child` writes to its (piped) stderr, gathered as they come.
+pub fn collect_stderr(child: &mut Child) -> std::sync::Arc<std::sync::Mutex<Vec<String>>> {
+    let lines = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+    let stderr = child.stderr.take().expect("stderr");
+    let sink = lines.clone();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            sink.lock().expect("lock").push(line);
+        }
+    });
+    lines
+}
+
+/// Waits until `lines` holds `count` lines containing `needle`; fails if
+/// `child` exits first or after 60 s.
+pub fn wait_for_lines(child: &mut Child, lines: &std::sync::Mutex<Vec<String>>, needle: &str, count: usize) {
+    let started = Instant::now();
+    while lines.lock().expect("lock").iter().filter(|l| l.contains(needle)).count() < count {
+        if let Some(status) = child.try_wait().expect("wait") {
+            panic!("exited ({status}) before {count} lines with {needle:?}: make the job bigger");
+        }
+        assert!(started.elapsed() < Duration::from_secs(60), "no {count} lines with {needle:?} in 60 s");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// Waits (up to 10 s) for a line of `lines` starting with `prefix` to be
+/// read, once the process that writes them has exited.
+pub fn line_starting(lines: &std::sync::Mutex<Vec<String>>, prefix: &str) -> String {
+    let started = Instant::now();
+    loop {
+        if let Some(line) = lines.lock().expect("lock").iter().find(|l| l.starts_with(prefix)) {
+            return line.clone();
+        }
+        assert!(started.elapsed() < Duration::from_secs(10), "no line starting {prefix:?}: {:?}", lines.lock());
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
 /// A loopback port that was free a moment ago (for a coordinator that must
 /// come back on the same address after a restart).
 pub fn free_port() -> u16 {
