@@ -113,5 +113,8 @@ for size in ${SIZES:-64x48 160x120}; do
     done
   done
 done
-"$py" "$helper" compare "$runs" | tee "$work/table.md"
+# Dr.Jit's LLVM back end traces wavefronts as wide as the CPU's vectors
+# (16 lanes with AVX-512), lux one path per thread: the ratios depend on it.
+cpu="$(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs), $(nproc) cores, $(grep -qw avx512f /proc/cpuinfo && echo AVX-512 || (grep -qw avx2 /proc/cpuinfo && echo 'AVX2, no AVX-512' || echo 'no AVX2'))"
+{ echo "CPU: $cpu"; echo; "$py" "$helper" compare "$runs"; } | tee "$work/table.md"
 "$py" "$helper" plot "$runs" "$work/plot.png"

@@ -152,6 +152,7 @@ fn a_render_killed_before_its_first_checkpoint_redoes_every_unit() {
     child.0.kill().expect("SIGKILL");
     child.0.wait().expect("reap");
     assert_eq!(count_files(&out.join(".lux-store"), "acc"), 0, "units were written before the first checkpoint");
+    eprintln!("killed once 10 of 144 units were merged in memory; the store holds no accumulator");
     let output = lux().args(SLOWER).arg("--out").arg(&out).output().expect("rerun lux");
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(output.status.success(), "{stderr}");
@@ -176,6 +177,7 @@ fn ctrl_c_writes_the_units_merged_in_memory_and_the_rerun_resumes_them() {
     let line = line_starting(&lines, "interrupted: ");
     let kept: usize = line["interrupted: ".len()..].split(' ').next().expect("n").parse().expect("a count");
     assert!((10..144).contains(&kept), "{line}");
+    eprintln!("{line}; the store's accumulator files: {}", count_files(&out.join(".lux-store"), "acc"));
     let output = lux().args(SLOWER).arg("--out").arg(&out).output().expect("rerun lux");
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(output.status.success(), "{stderr}");
