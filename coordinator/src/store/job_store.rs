@@ -469,6 +469,9 @@ impl JobStore {
             return refuse("the units are not listed once each, ascending".into());
         }
         let _guard = self.tile_locks[tile].lock().expect("lock");
+        if self.deleted.load(std::sync::atomic::Ordering::SeqCst) {
+            return Err(StoreError::UnknownJob(self.job.id.clone()));
+        }
         let path = self.accumulator_path(0, tile);
         match fs::File::open(&path) {
             Ok(file) => {
