@@ -69,7 +69,6 @@ fn help_documents_the_log_variable() {
     }
 }
 
-/// Collects a child's stderr lines.
 /// With LUX_LOG unset, the coordinator logs a job's start, its progress
 /// and its end, and the worker each unit with its job and rate.
 #[test]

@@ -68,9 +68,10 @@ fn bad_settings_are_named() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// SMALL with 32 spp in one thread: 144 units, long enough to stop midway.
+/// SMALL with 256 spp in one thread: 1152 units, so a signal sent after
+/// the 10th merge lands long before the last.
 #[rustfmt::skip]
-const SLOWER: &[&str] = &["--width", "48", "--height", "36", "--tile", "16", "--spp", "32", "--batch-spp", "2", "--bins", "60", "--dt-ps", "100", "--threads", "1", "--no-video", "--quiet"];
+const SLOWER: &[&str] = &["--width", "48", "--height", "36", "--tile", "16", "--spp", "256", "--batch-spp", "2", "--bins", "60", "--dt-ps", "100", "--threads", "1", "--no-video", "--quiet"];
 
 /// ARCHITECTURE.md invariant 3 (resume) for the local driver: SIGKILL mid-render, run the
 /// same command again, and the movie equals an uninterrupted render's
@@ -152,7 +153,7 @@ fn a_render_killed_before_its_first_checkpoint_redoes_every_unit() {
     child.0.kill().expect("SIGKILL");
     child.0.wait().expect("reap");
     assert_eq!(count_files(&out.join(".lux-store"), "acc"), 0, "units were written before the first checkpoint");
-    eprintln!("killed once 10 of 144 units were merged in memory; the store holds no accumulator");
+    eprintln!("killed once 10 of 1152 units were merged in memory; the store holds no accumulator");
     let output = lux().args(SLOWER).arg("--out").arg(&out).output().expect("rerun lux");
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(output.status.success(), "{stderr}");
@@ -176,12 +177,12 @@ fn ctrl_c_writes_the_units_merged_in_memory_and_the_rerun_resumes_them() {
     assert_eq!(child.0.wait().expect("exit").code(), Some(130));
     let line = line_starting(&lines, "interrupted: ");
     let kept: usize = line["interrupted: ".len()..].split(' ').next().expect("n").parse().expect("a count");
-    assert!((10..144).contains(&kept), "{line}");
+    assert!((10..1152).contains(&kept), "{line}");
     eprintln!("{line}; the store's accumulator files: {}", count_files(&out.join(".lux-store"), "acc"));
     let output = lux().args(SLOWER).arg("--out").arg(&out).output().expect("rerun lux");
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(output.status.success(), "{stderr}");
-    assert!(stderr.contains(&format!("resumed: {kept} of 144 units")), "{line}, then: {stderr}");
+    assert!(stderr.contains(&format!("resumed: {kept} of 1152 units")), "{line}, then: {stderr}");
     assert_eq!(read_volume(&out), read_volume(&reference));
     let _ = std::fs::remove_dir_all(&dir);
 }
