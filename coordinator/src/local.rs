@@ -162,13 +162,11 @@ pub fn render_local(
             if let Some(v) = &mut volume
                 && (merged.is_err() || !v.holds_all() || options.keep_store)
             {
-                let tiles = v.checkpoint(job);
-                match (&merged, tiles) {
-                    (Ok(()), tiles) => {
-                        tracing::debug!(tiles = tiles?, "volume written to the store");
-                    }
+                let written = v.checkpoint(job);
+                match (&merged, written) {
+                    (Ok(()), written) => tracing::debug!(tiles = written?, "volume written to the store"),
                     (Err(_), Err(e)) => tracing::warn!(error = %e, "could not write the merged units to the store"),
-                    (Err(_), Ok(_)) => {}
+                    (Err(_), Ok(_)) => {} // the merge's own error is returned
                 }
             }
             merged.map(|()| volume)

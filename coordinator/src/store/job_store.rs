@@ -472,21 +472,13 @@ impl JobStore {
         if self.deleted.load(std::sync::atomic::Ordering::SeqCst) {
             return Err(StoreError::UnknownJob(self.job.id.clone()));
         }
-        let path = self.accumulator_path(0, tile);
-        match fs::File::open(&path) {
-            Ok(file) => {
-                let stored = Accumulator::read_header(std::io::BufReader::new(file))
-                    .map_err(|source| StoreError::Accumulator { path: path.clone(), source })?;
-                self.check_stored_header(0, tile, &stored, path.clone())?;
-                if let Some(u) = stored.units.iter().find(|u| header.units.binary_search(u).is_err()) {
-                    return refuse(format!("the stored accumulator holds unit {u}, which the new sums lack"));
-                }
-            }
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-            Err(source) => return Err(StoreError::Io { path, source }),
+        if let Some(stored) = self.stored_header(0, tile)?
+            && let Some(u) = stored.units.iter().find(|u| header.units.binary_search(u).is_err())
+        {
+            return refuse(format!("the stored accumulator holds unit {u}, which the new sums lack"));
         }
         let units = header.units.clone();
-        replace_file(&path, &Accumulator { header, sums }.encode())?;
+        replace_file(&self.accumulator_path(0, tile), &Accumulator { header, sums }.encode())?;
         let mut done = self.done.lock().expect("lock");
         for u in units {
             done.set(u as usize);
@@ -561,6 +553,23 @@ impl JobStore {
         Ok(Some(acc))
     }
 
+    /// The header of the accumulator file of (shard, tile) alone, if there
+    /// is one (checked as [`JobStore::stored_accumulator`] checks it); the
+    /// caller holds the tile's lock.
+    fn stored_header(&self, shard: usize, tile: usize) -> Result<Option<AccumulatorHeader>, StoreError> {
+        let path = self.accumulator_path(shard, tile);
+        match fs::File::open(&path) {
+            Ok(file) => {
+                let header = Accumulator::read_header(std::io::BufReader::new(file))
+                    .map_err(|source| StoreError::Accumulator { path: path.clone(), source })?;
+                self.check_stored_header(shard, tile, &header, path)?;
+                Ok(Some(header))
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+            Err(source) => Err(StoreError::Io { path, source }),
+        }
+    }
+
     /// Refuses the header of an accumulator file of another job, tile or
     /// shard (a file copied in by hand) found at (shard, tile)'s `path`.
     fn check_stored_header(
@@ -582,17 +591,7 @@ impl JobStore {
     /// only their EXR headers, and only for shard 0, which counts `dropped`).
     pub fn read_accumulator_header(&self, shard: usize, tile: usize) -> Result<Option<AccumulatorHeader>, StoreError> {
         let _guard = self.tile_locks[tile].lock().expect("lock");
-        let path = self.accumulator_path(shard, tile);
-        let stored = match fs::File::open(&path) {
-            Ok(file) => {
-                let header = Accumulator::read_header(std::io::BufReader::new(file))
-                    .map_err(|source| StoreError::Accumulator { path: path.clone(), source })?;
-                self.check_stored_header(shard, tile, &header, path)?;
-                Some(header)
-            }
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
-            Err(e) => return Err(StoreError::Io { path, source: e }),
-        };
+        let stored = self.stored_header(shard, tile)?;
         let kept = self.kept_chunks(tile)?;
         let mut header = match stored {
             Some(header) => header,

@@ -134,13 +134,12 @@ fn ctrl_c_on_render_says_what_was_kept_and_exits_130() {
     let mut child = Proc(child);
     let lines = collect_stderr(&mut child.0);
     wait_for_lines(&mut child.0, &lines, "unit merged in memory", 1);
-    let kill = std::process::Command::new("kill").args(["-INT", &child.0.id().to_string()]).status().expect("kill");
-    assert!(kill.success());
+    sigint(child.0.id());
     let output = child.0.wait().expect("exit");
     let line = line_starting(&lines, "interrupted: ");
     assert_eq!(output.code(), Some(130), "{:?}", lines.lock());
     assert!(line.ends_with(" of 4800 units kept; run the same command again to resume"), "{line}");
-    let kept: usize = line["interrupted: ".len()..].split(' ').next().expect("n").parse().expect("a count");
+    let kept = units_kept(&line);
     assert!(kept > 0 && kept < 4800, "{line}");
     assert!(count_files(&out.join(".lux-store"), "acc") > 0, "the kept units were not written");
     assert_eq!(count_files(&out, "png"), 0, "an interrupted render writes no outputs");

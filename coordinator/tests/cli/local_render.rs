@@ -1,6 +1,8 @@
 //! `lux render` in one process: outputs, bad input, its checkpoints, and resume after SIGKILL and Ctrl-C.
 
-use crate::support::{collect_stderr, count_files, line_starting, lux, read_volume, temp_dir, wait_for_lines};
+use crate::support::{
+    collect_stderr, count_files, line_starting, lux, read_volume, sigint, temp_dir, units_kept, wait_for_lines,
+};
 use std::process::Stdio;
 use std::time::{Duration, Instant};
 
@@ -139,6 +141,23 @@ fn slower_render_after(out: &std::path::Path, units: usize) -> (crate::support::
 
 type ChildLines = std::sync::Arc<std::sync::Mutex<Vec<String>>>;
 
+/// An uninterrupted `lux render SLOWER` into `DIR/reference`.
+fn slower_reference(dir: &std::path::Path) -> std::path::PathBuf {
+    let reference = dir.join("reference");
+    assert!(lux().args(SLOWER).arg("--out").arg(&reference).status().expect("run lux").success());
+    reference
+}
+
+/// Runs `lux render SLOWER` into `out` again, checks its movie equals
+/// `reference`'s, and returns its stderr.
+fn rerun_slower(out: &std::path::Path, reference: &std::path::Path) -> String {
+    let output = lux().args(SLOWER).arg("--out").arg(out).output().expect("rerun lux");
+    let stderr = String::from_utf8_lossy(&output.stderr).into_owned();
+    assert!(output.status.success(), "{stderr}");
+    assert_eq!(read_volume(out), read_volume(reference));
+    stderr
+}
+
 /// A fresh one-shard render merges in memory and writes the store only at
 /// its checkpoints (every 60 s by default): SIGKILLed before the first, it
 /// has left nothing in the store, and the rerun traces everything again to
@@ -146,19 +165,15 @@ type ChildLines = std::sync::Arc<std::sync::Mutex<Vec<String>>>;
 #[test]
 fn a_render_killed_before_its_first_checkpoint_redoes_every_unit() {
     let dir = temp_dir("killed-before-checkpoint");
-    let reference = dir.join("reference");
-    assert!(lux().args(SLOWER).arg("--out").arg(&reference).status().expect("run lux").success());
+    let reference = slower_reference(&dir);
     let out = dir.join("killed");
     let (mut child, _) = slower_render_after(&out, 10);
     child.0.kill().expect("SIGKILL");
     child.0.wait().expect("reap");
     assert_eq!(count_files(&out.join(".lux-store"), "acc"), 0, "units were written before the first checkpoint");
     eprintln!("killed once 10 of 1152 units were merged in memory; the store holds no accumulator");
-    let output = lux().args(SLOWER).arg("--out").arg(&out).output().expect("rerun lux");
-    let stderr = String::from_utf8_lossy(&output.stderr);
-    assert!(output.status.success(), "{stderr}");
+    let stderr = rerun_slower(&out, &reference);
     assert!(!stderr.contains("resumed:"), "nothing was written, yet the rerun resumed: {stderr}");
-    assert_eq!(read_volume(&out), read_volume(&reference));
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -168,22 +183,17 @@ fn a_render_killed_before_its_first_checkpoint_redoes_every_unit() {
 #[test]
 fn ctrl_c_writes_the_units_merged_in_memory_and_the_rerun_resumes_them() {
     let dir = temp_dir("ctrl-c-resume");
-    let reference = dir.join("reference");
-    assert!(lux().args(SLOWER).arg("--out").arg(&reference).status().expect("run lux").success());
+    let reference = slower_reference(&dir);
     let out = dir.join("interrupted");
     let (mut child, lines) = slower_render_after(&out, 10);
-    let kill = std::process::Command::new("kill").args(["-INT", &child.0.id().to_string()]).status().expect("kill");
-    assert!(kill.success());
+    sigint(child.0.id());
     assert_eq!(child.0.wait().expect("exit").code(), Some(130));
     let line = line_starting(&lines, "interrupted: ");
-    let kept: usize = line["interrupted: ".len()..].split(' ').next().expect("n").parse().expect("a count");
+    let kept = units_kept(&line);
     assert!((10..1152).contains(&kept), "{line}");
     eprintln!("{line}; the store's accumulator files: {}", count_files(&out.join(".lux-store"), "acc"));
-    let output = lux().args(SLOWER).arg("--out").arg(&out).output().expect("rerun lux");
-    let stderr = String::from_utf8_lossy(&output.stderr);
-    assert!(output.status.success(), "{stderr}");
+    let stderr = rerun_slower(&out, &reference);
     assert!(stderr.contains(&format!("resumed: {kept} of 1152 units")), "{line}, then: {stderr}");
-    assert_eq!(read_volume(&out), read_volume(&reference));
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -104,6 +104,19 @@ pub fn line_starting(lines: &std::sync::Mutex<Vec<String>>, prefix: &str) -> Str
     }
 }
 
+/// Sends a real SIGINT (Ctrl-C) to the process `pid`.
+pub fn sigint(pid: u32) {
+    let kill = Command::new("kill").args(["-INT", &pid.to_string()]).status().expect("kill");
+    assert!(kill.success());
+}
+
+/// The units an interrupted `lux render` says it kept, from its line
+/// "interrupted: N of M units kept; …".
+pub fn units_kept(line: &str) -> usize {
+    let count = line.strip_prefix("interrupted: ").and_then(|rest| rest.split(' ').next());
+    count.and_then(|n| n.parse().ok()).unwrap_or_else(|| panic!("not an interrupted line: {line}"))
+}
+
 /// A loopback port that was free a moment ago (for a coordinator that must
 /// come back on the same address after a restart).
 pub fn free_port() -> u16 {
