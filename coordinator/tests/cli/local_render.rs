@@ -123,7 +123,7 @@ fn killed_render_resumes_to_the_same_movie() {
 
 /// Starts `lux render SLOWER` into `out` (its merges logged) and returns it
 /// once `units` units are merged in memory, with its stderr lines.
-fn slower_render_after(out: &std::path::Path, units: usize) -> (crate::support::Proc, ChildLines) {
+fn slower_render_after(out: &std::path::Path, units: usize) -> (crate::support::Proc, crate::support::StderrLines) {
     let mut child = crate::support::Proc(
         lux()
             .args(SLOWER)
@@ -138,8 +138,6 @@ fn slower_render_after(out: &std::path::Path, units: usize) -> (crate::support::
     wait_for_lines(&mut child.0, &lines, "unit merged in memory", units);
     (child, lines)
 }
-
-type ChildLines = std::sync::Arc<std::sync::Mutex<Vec<String>>>;
 
 /// An uninterrupted `lux render SLOWER` into `DIR/reference`.
 fn slower_reference(dir: &std::path::Path) -> std::path::PathBuf {

@@ -65,8 +65,11 @@ pub fn count_files(dir: &Path, ext: &str) -> usize {
         .sum()
 }
 
+/// A child's stderr lines, shared with the thread that reads them.
+pub type StderrLines = std::sync::Arc<std::sync::Mutex<Vec<String>>>;
+
 /// The lines `child` writes to its (piped) stderr, gathered as they come.
-pub fn collect_stderr(child: &mut Child) -> std::sync::Arc<std::sync::Mutex<Vec<String>>> {
+pub fn collect_stderr(child: &mut Child) -> StderrLines {
     let lines = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
     let stderr = child.stderr.take().expect("stderr");
     let sink = lines.clone();
