@@ -16,6 +16,7 @@ mod png;
 mod preview;
 mod record;
 mod steady;
+mod tone_table;
 pub mod tonemap;
 mod video;
 mod volume;

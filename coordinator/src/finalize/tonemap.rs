@@ -140,6 +140,8 @@ pub fn movie_exposure(unmasked: &LuminanceHistogram, all: &LuminanceHistogram, s
     MovieExposure { exposure: auto * stops.exp2(), auto, rule, stops }
 }
 
+use super::tone_table::ToneTable;
+
 /// Narkowicz's fit of the ACES filmic curve: a soft shoulder instead of
 /// clipping, so the bright emitter and faint wavefronts share one exposure.
 fn filmic(x: f64) -> f64 {
@@ -152,12 +154,19 @@ fn srgb_encode(v: f64) -> f64 {
     if v <= 0.003_130_8 { 12.92 * v } else { 1.055 * v.powf(1.0 / 2.4) - 0.055 }
 }
 
-/// Linear radiance to an 8-bit sRGB pixel.
+/// Linear radiance to an 8-bit sRGB pixel: [`curve`] of each channel times
+/// the exposure, read from its table ([`super::tone_table`]).
 pub fn tone_map(rgb: [f32; 3], exposure: f64) -> [u8; 3] {
-    rgb.map(|c| {
-        let v = srgb_encode(filmic(c as f64 * exposure));
-        (v * 255.0 + 0.5).clamp(0.0, 255.0) as u8
-    })
+    let table = ToneTable::get();
+    rgb.map(|c| table.map(c as f64 * exposure))
+}
+
+/// The tone curve's definition, one channel: exposed linear radiance to its
+/// 8-bit sRGB value (0 for NaN and negatives; filmic shoulder, sRGB
+/// transfer, rounded).
+pub(super) fn curve(x: f64) -> u8 {
+    let v = srgb_encode(filmic(x));
+    (v * 255.0 + 0.5).clamp(0.0, 255.0) as u8
 }
 
 #[cfg(test)]
