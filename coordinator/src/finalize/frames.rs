@@ -2,7 +2,7 @@
 
 use super::exr_bins::ExrPrecision;
 use super::png::{tone_mapped, write_rgb_png};
-use super::video::MovieStream;
+use super::video::MovieThread;
 use super::{FinalReport, FinalizeError, Frame, OutputWriter, Shard};
 use rayon::prelude::*;
 
@@ -13,11 +13,11 @@ use rayon::prelude::*;
 #[derive(Debug)]
 pub struct Frames {
     precision: ExrPrecision,
-    movie: Option<MovieStream>,
+    movie: Option<MovieThread>,
 }
 
 impl Frames {
-    pub fn new(precision: ExrPrecision, movie: Option<MovieStream>) -> Frames {
+    pub fn new(precision: ExrPrecision, movie: Option<MovieThread>) -> Frames {
         Frames { precision, movie }
     }
 }
@@ -26,8 +26,8 @@ impl OutputWriter for Frames {
     fn shard(&mut self, frame: &Frame, shard: &Shard<'_>) -> Result<(), FinalizeError> {
         let frames_dir = frame.out.join("frames");
         let keep = self.movie.is_some();
-        // With a movie, the shard's sRGB frames wait here for the (serial)
-        // encoder: an eighth of the shard's f64 planes.
+        // With a movie, the shard's sRGB frames (an eighth of the shard's
+        // f64 planes) go to the encoder's queue, which holds a shard's.
         let frames: Vec<Option<Vec<u8>>> = shard
             .planes
             .par_chunks(frame.plane_len())
@@ -41,7 +41,7 @@ impl OutputWriter for Frames {
             })
             .collect::<Result<_, FinalizeError>>()?;
         if let Some(movie) = &mut self.movie {
-            for rgb in frames.iter().flatten() {
+            for rgb in frames.into_iter().flatten() {
                 movie.push(rgb)?;
             }
         }

@@ -160,15 +160,18 @@ pub fn finalize_from(
         bins: settings.bins().count(),
         out: out.to_path_buf(),
     };
-    // The movie is encoded from the frames as they are made (no PNG read back).
+    // The movie is encoded from the frames as they are made (no PNG read
+    // back), on its own thread, queueing up to a shard's frames.
+    let largest_shard = (0..store.shard_count()).map(|s| store.shard_range(s).1 as usize).max().unwrap_or(1);
     let stream = match movie {
-        MovieEncoder::H264 => Some(video::MovieStream::start(&frame)?),
+        MovieEncoder::H264 => Some(video::MovieThread::start(&frame, largest_shard)?),
         MovieEncoder::Ffmpeg | MovieEncoder::None => None,
     };
+    // The frames first: the encoder then runs while the others are written.
     let mut writers: Vec<Box<dyn OutputWriter>> = vec![
+        Box::new(frames::Frames::new(precision, stream)),
         Box::new(exr_bins::ExrBins::new(precision)),
         Box::new(steady::SteadyImage::new(&frame)),
-        Box::new(frames::Frames::new(precision, stream)),
         Box::new(video::Video { encoder: movie }),
     ];
     let mut energy = vec![0.0f64; frame.bins as usize];
@@ -241,9 +244,9 @@ pub fn finalize_from(
         shards,
         from_memory,
         measure_seconds,
-        exr_seconds = seconds[0],
-        steady_seconds = seconds[1],
-        frames_and_movie_seconds = seconds[2],
+        frames_and_movie_seconds = seconds[0],
+        exr_seconds = seconds[1],
+        steady_seconds = seconds[2],
         ffmpeg_seconds = seconds[3],
         "finalisation's parts"
     );

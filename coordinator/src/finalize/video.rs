@@ -133,6 +133,74 @@ impl MovieStream {
     }
 }
 
+/// A [`MovieStream`] on a thread of its own, handed the frames in bin order:
+/// the encoder is serial, and on its own thread it runs while the other
+/// outputs are written instead of after them (at 640 × 480 it had left one
+/// of 2 cores idle for about a second). The frames waiting for it are at
+/// most the `queue` given to [`MovieThread::start`].
+#[derive(Debug)]
+pub struct MovieThread {
+    target: PathBuf,
+    frames: Option<std::sync::mpsc::SyncSender<Vec<u8>>>,
+    worker: Option<std::thread::JoinHandle<Result<MovieStream, FinalizeError>>>,
+}
+
+impl MovieThread {
+    /// [`MovieStream::start`] (its errors come back here), then the thread.
+    pub fn start(frame: &Frame, queue: usize) -> Result<MovieThread, FinalizeError> {
+        let mut stream = MovieStream::start(frame)?;
+        let target = stream.target.clone();
+        let (frames, received) = std::sync::mpsc::sync_channel::<Vec<u8>>(queue);
+        let span = tracing::Span::current();
+        let worker = std::thread::Builder::new()
+            .name("lux-movie".into())
+            .spawn(move || {
+                let _span = span.enter();
+                for rgb in received {
+                    stream.push(&rgb)?;
+                }
+                Ok(stream)
+            })
+            .map_err(|e| output_error(&target, format!("cannot start the movie encoder: {e}")))?;
+        Ok(MovieThread { target, frames: Some(frames), worker: Some(worker) })
+    }
+
+    /// Hands one frame (sRGB bytes) to the encoder, waiting while the queue
+    /// is full; an error the encoder stopped on comes back here.
+    pub fn push(&mut self, rgb: Vec<u8>) -> Result<(), FinalizeError> {
+        match &self.frames {
+            Some(frames) if frames.send(rgb).is_err() => self.join().map(drop),
+            _ => Ok(()),
+        }
+    }
+
+    /// Waits for the encoder to take every frame, then finishes the movie.
+    pub fn finish(mut self, frames: u32, report: &mut FinalReport) -> Result<(), FinalizeError> {
+        drop(self.frames.take());
+        self.join()?.finish(frames, report)
+    }
+
+    fn join(&mut self) -> Result<MovieStream, FinalizeError> {
+        drop(self.frames.take());
+        match self.worker.take().map(std::thread::JoinHandle::join) {
+            Some(Ok(result)) => result,
+            // A panic in the encoder is a bug: raise it here.
+            Some(Err(panic)) => std::panic::resume_unwind(panic),
+            None => Err(output_error(&self.target, "the movie encoder has already stopped")),
+        }
+    }
+}
+
+impl Drop for MovieThread {
+    /// An error elsewhere: the encoder stops, and its stream removes the partial movie.
+    fn drop(&mut self) {
+        drop(self.frames.take());
+        if let Some(worker) = self.worker.take() {
+            let _ = worker.join();
+        }
+    }
+}
+
 impl Drop for MovieStream {
     fn drop(&mut self) {
         // Finished, the partial file was renamed away; otherwise it is half a movie.
@@ -170,4 +238,82 @@ fn encode_with_ffmpeg(out: &Path, pattern: &str) -> Result<Option<PathBuf>, Fina
         return Err(output_error(&target, format!("ffmpeg exited with {status}")));
     }
     Ok(Some(target))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::finalize::tonemap::ExposureRule;
+
+    fn frame(out: &Path) -> Frame {
+        Frame { width: 40, height: 24, bins: 12, out: out.to_path_buf() }
+    }
+
+    /// Twelve different frames, so a frame lost or out of order changes the movie.
+    fn frames(frame: &Frame) -> Vec<Vec<u8>> {
+        (0..frame.bins as usize)
+            .map(|f| (0..frame.width * frame.height * 3).map(|i| ((i * 7 + f * 31) % 251) as u8).collect())
+            .collect()
+    }
+
+    fn report() -> FinalReport {
+        FinalReport {
+            exposure: 1.0,
+            auto_exposure: 1.0,
+            exposure_rule: ExposureRule::Q995AllPixels,
+            exposure_stops: 0.0,
+            emitter_pixels: 0,
+            steady_exposure: 1.0,
+            energy_curve: Vec::new(),
+            frames: 12,
+            dropped_contributions: 0,
+            video: None,
+            movie_error: None,
+            video_command: String::new(),
+        }
+    }
+
+    fn temp_dir(name: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("lux-movie-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        dir
+    }
+
+    /// The movie made on its own thread (queue shorter than the movie, so
+    /// the pushes wait for it) is, byte for byte, the movie made on the
+    /// caller's.
+    #[test]
+    fn the_movie_thread_makes_the_movie_the_stream_makes() {
+        let (a, b) = (temp_dir("stream"), temp_dir("thread"));
+        let mut stream = MovieStream::start(&frame(&a)).expect("stream");
+        let mut thread = MovieThread::start(&frame(&b), 3).expect("thread");
+        for rgb in frames(&frame(&a)) {
+            stream.push(&rgb).expect("push");
+            thread.push(rgb).expect("push");
+        }
+        let (mut ra, mut rb) = (report(), report());
+        stream.finish(12, &mut ra).expect("finish");
+        thread.finish(12, &mut rb).expect("finish");
+        let (va, vb) = (ra.video.expect("a movie"), rb.video.expect("a movie"));
+        let (bytes_a, bytes_b) = (std::fs::read(&va).expect("read"), std::fs::read(&vb).expect("read"));
+        assert!(bytes_a.len() > 1000, "{} bytes", bytes_a.len());
+        assert!(bytes_a == bytes_b, "the movies differ");
+        let _ = (std::fs::remove_dir_all(&a), std::fs::remove_dir_all(&b));
+    }
+
+    /// Finalisation failing elsewhere drops the movie unfinished: the
+    /// encoder's thread is joined and the half-written movie removed.
+    #[test]
+    fn a_movie_thread_dropped_unfinished_leaves_no_movie() {
+        let dir = temp_dir("dropped");
+        let mut thread = MovieThread::start(&frame(&dir), 2).expect("thread");
+        for rgb in frames(&frame(&dir)).into_iter().take(5) {
+            thread.push(rgb).expect("push");
+        }
+        assert!(dir.join(format!(".{VIDEO_FILE}.partial")).exists(), "the partial movie is being written");
+        drop(thread);
+        let left: Vec<_> = std::fs::read_dir(&dir).expect("dir").flatten().map(|e| e.file_name()).collect();
+        assert!(left.is_empty(), "left behind: {left:?}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }
