@@ -1,8 +1,8 @@
 //! The tone curve tabulated: an 8-bit value read off the exposed radiance's float bits, equal to the curve's formula.
 //!
 //! Tone-mapping every voxel of the movie through the formula (a division
-//! and a `powf` per channel) was a sixth of a 640 × 480 render's
-//! finalisation. The curve is monotone (Narkowicz's filmic fit has
+//! and a `powf` per channel) took about 15 % of the samples of a 640 × 480
+//! render's finalisation (`perf record`). The curve is monotone (Narkowicz's filmic fit has
 //! derivative numerator 1.408x² + 0.7028x + 0.0042 > 0, and the sRGB
 //! transfer and rounding keep the order), so each 8-bit value is a range of
 //! exposed radiance. The table cuts the radiances that reach neither 0 nor
@@ -24,6 +24,13 @@ const BUCKET_BITS: u32 = 8;
 /// (checked when the table is built) and 255 above.
 const LOW_OCTAVE: i32 = -12;
 const HIGH_OCTAVE: i32 = 4;
+const LOW: f64 = power_of_two(LOW_OCTAVE);
+const HIGH: f64 = power_of_two(HIGH_OCTAVE);
+
+/// 2^e for a normal f64 exponent, at compile time.
+const fn power_of_two(e: i32) -> f64 {
+    f64::from_bits(((1023 + e) as u64) << 52)
+}
 /// Past this, the formula's x² terms come near f64's range: it decides.
 const FORMULA_ABOVE: f64 = 1e100;
 
@@ -47,17 +54,16 @@ fn bucket_bits(x: f64) -> u64 {
 }
 
 impl ToneTable {
-    /// The table, built on first use (~4 000 buckets; about a millisecond).
+    /// The table, built on first use (4 096 buckets).
     pub fn get() -> &'static ToneTable {
         static TABLE: OnceLock<ToneTable> = OnceLock::new();
         TABLE.get_or_init(ToneTable::build)
     }
 
     fn build() -> ToneTable {
-        let low = 2f64.powi(LOW_OCTAVE);
-        let high = 2f64.powi(HIGH_OCTAVE);
-        assert!(curve(f64::from_bits(low.to_bits() - 1)) == 0, "the tone curve is not 0 below its table");
-        assert!(curve(high) == 255 && curve(FORMULA_ABOVE) == 255, "the tone curve is not 255 above its table");
+        let (low, high) = (LOW, HIGH);
+        // Test `the_curve_is_0_below_its_table_and_255_above`.
+        debug_assert!(curve(f64::from_bits(low.to_bits() - 1)) == 0 && curve(high) == 255);
         let buckets = (bucket_bits(high) - bucket_bits(low)) as usize;
         let (mut base, mut step_at) = (Vec::with_capacity(buckets), Vec::with_capacity(buckets));
         for b in 0..buckets as u64 {
@@ -89,13 +95,13 @@ impl ToneTable {
     #[inline]
     pub fn map(&self, x: f64) -> u8 {
         // NaN and negatives go to the formula (0 either way).
-        if !(x >= 2f64.powi(LOW_OCTAVE)) {
+        if !(x >= LOW) {
             return if x >= 0.0 { 0 } else { curve(x) };
         }
-        if x >= 2f64.powi(HIGH_OCTAVE) {
+        if x >= HIGH {
             return if x <= FORMULA_ABOVE { 255 } else { curve(x) };
         }
-        let b = (bucket_bits(x) - bucket_bits(2f64.powi(LOW_OCTAVE))) as usize;
+        let b = (bucket_bits(x) - bucket_bits(LOW)) as usize;
         match self.base[b] {
             MIXED => curve(x),
             v => v as u8 + u8::from(x >= self.step_at[b]),
@@ -124,6 +130,14 @@ mod tests {
 
     fn steps(table: &ToneTable) -> Vec<f64> {
         table.step_at.iter().copied().filter(|t| t.is_finite()).collect()
+    }
+
+    /// What `map` returns outside the table without looking, checked at
+    /// the edges (the curve is monotone between them).
+    #[test]
+    fn the_curve_is_0_below_its_table_and_255_above() {
+        assert_eq!(curve(nudged(LOW, -1)), 0);
+        assert_eq!((curve(HIGH), curve(FORMULA_ABOVE)), (255, 255));
     }
 
     #[test]

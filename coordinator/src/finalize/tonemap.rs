@@ -1,5 +1,7 @@
 //! Tone mapping: a streaming exposure statistic over the whole volume, a filmic curve, and sRGB encoding.
 
+use super::tone_table::ToneTable;
+
 /// A histogram of log2 luminance over every non-zero voxel, built one bin
 /// of the movie at a time (the volume is never in memory at once). Cells are
 /// 1/8 stop wide over 2^-200 .. 2^200, wide enough for radiances from 1e-30
@@ -139,8 +141,6 @@ pub fn movie_exposure(unmasked: &LuminanceHistogram, all: &LuminanceHistogram, s
     };
     MovieExposure { exposure: auto * stops.exp2(), auto, rule, stops }
 }
-
-use super::tone_table::ToneTable;
 
 /// Narkowicz's fit of the ACES filmic curve: a soft shoulder instead of
 /// clipping, so the bright emitter and faint wavefronts share one exposure.

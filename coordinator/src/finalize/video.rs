@@ -176,10 +176,10 @@ impl MovieThread {
 
     /// Waits for the encoder to take every frame, then finishes the movie.
     pub fn finish(mut self, frames: u32, report: &mut FinalReport) -> Result<(), FinalizeError> {
-        drop(self.frames.take());
         self.join()?.finish(frames, report)
     }
 
+    /// Ends the queue and waits for the encoder to finish it (or to have stopped).
     fn join(&mut self) -> Result<MovieStream, FinalizeError> {
         drop(self.frames.take());
         match self.worker.take().map(std::thread::JoinHandle::join) {
