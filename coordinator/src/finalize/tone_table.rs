@@ -2,10 +2,10 @@
 //!
 //! Tone-mapping every voxel of the movie through the formula (a division
 //! and a `powf` per channel) took about 15 % of the samples of a 640 × 480
-//! render's finalisation (`perf record`). The curve is monotone (Narkowicz's filmic fit has
-//! derivative numerator 1.408x² + 0.7028x + 0.0042 > 0, and the sRGB
-//! transfer and rounding keep the order), so each 8-bit value is a range of
-//! exposed radiance. The table cuts the radiances that reach neither 0 nor
+//! render's finalisation (`perf record`). The curve is monotone
+//! (Narkowicz's filmic fit has derivative numerator
+//! 1.408x² + 0.7028x + 0.0042 > 0, and the sRGB transfer and rounding keep
+//! the order), so each 8-bit value is a range of exposed radiance. The table cuts the radiances that reach neither 0 nor
 //! 255 into buckets of 1/256 octave (the float's exponent and its top 8
 //! mantissa bits); a bucket holds its value at the bucket's start and the
 //! first radiance, found by bisection over the float bits, where the curve
@@ -21,18 +21,18 @@ use std::sync::OnceLock;
 /// Buckets per octave, as the top bits of an f64's mantissa.
 const BUCKET_BITS: u32 = 8;
 /// The table covers [2^LOW_OCTAVE, 2^HIGH_OCTAVE): the curve is 0 below
-/// (checked when the table is built) and 255 above.
+/// (test `the_curve_is_0_below_its_table_and_255_above`) and 255 above.
 const LOW_OCTAVE: i32 = -12;
 const HIGH_OCTAVE: i32 = 4;
 const LOW: f64 = power_of_two(LOW_OCTAVE);
 const HIGH: f64 = power_of_two(HIGH_OCTAVE);
+/// Past this, the formula's x² terms come near f64's range: it decides.
+const FORMULA_ABOVE: f64 = 1e100;
 
 /// 2^e for a normal f64 exponent, at compile time.
 const fn power_of_two(e: i32) -> f64 {
     f64::from_bits(((1023 + e) as u64) << 52)
 }
-/// Past this, the formula's x² terms come near f64's range: it decides.
-const FORMULA_ABOVE: f64 = 1e100;
 
 /// A bucket whose value steps more than once takes the formula.
 const MIXED: u16 = 256;
@@ -61,14 +61,13 @@ impl ToneTable {
     }
 
     fn build() -> ToneTable {
-        let (low, high) = (LOW, HIGH);
         // Test `the_curve_is_0_below_its_table_and_255_above`.
-        debug_assert!(curve(f64::from_bits(low.to_bits() - 1)) == 0 && curve(high) == 255);
-        let buckets = (bucket_bits(high) - bucket_bits(low)) as usize;
+        debug_assert!(curve(f64::from_bits(LOW.to_bits() - 1)) == 0 && curve(HIGH) == 255);
+        let buckets = (bucket_bits(HIGH) - bucket_bits(LOW)) as usize;
         let (mut base, mut step_at) = (Vec::with_capacity(buckets), Vec::with_capacity(buckets));
         for b in 0..buckets as u64 {
             // The bucket's first and last float, as bits (monotone in the value for x > 0).
-            let first = (bucket_bits(low) + b) << (52 - BUCKET_BITS);
+            let first = (bucket_bits(LOW) + b) << (52 - BUCKET_BITS);
             let last = first + (1 << (52 - BUCKET_BITS)) - 1;
             let (v0, v1) = (curve(f64::from_bits(first)), curve(f64::from_bits(last)));
             if v1 == v0 {
