@@ -12,6 +12,11 @@
 //! each distance is the same f64 (tests `batch_distances_equal_the_scalar_test`,
 //! `quad_batch_equals_the_scalar_test`).
 //!
+//! The spheres' first pass runs over a fixed number of columns, 8 (the
+//! gilded room's spheres) or 16, and keeps its figures as columns: the loop
+//! then compiles to vector instructions, and the figures need no per-ray
+//! array cleared first (README, "The sphere pass at a fixed width").
+//!
 //! [`Shape::hit_primitive`]: crate::shape::Shape::hit_primitive
 
 use crate::ray::Ray;
@@ -20,6 +25,8 @@ use crate::shape::{Quad, Sphere};
 /// At most this many spheres, and as many quads: the aggregate scans only small scenes.
 pub const MAX_SPHERES: usize = crate::aggregate::LINEAR_MAX_PRIMITIVES;
 pub const MAX_QUADS: usize = crate::aggregate::LINEAR_MAX_PRIMITIVES;
+/// Scenes of at most this many spheres take a first pass of this width.
+const HALF_SPHERES: usize = MAX_SPHERES / 2;
 
 /// Columns of up to [`MAX_SPHERES`] spheres, each tagged with its object index.
 #[derive(Debug, Clone, PartialEq)]
@@ -52,20 +59,21 @@ impl Default for SphereBatch {
     }
 }
 
-/// The first pass's figures of one sphere (`Sphere::hit_distance`'s names).
-#[derive(Debug, Clone, Copy, Default)]
-struct Quadratic {
-    b: f64,
-    c: f64,
-    disc: f64,
+/// The first pass's figures of up to `N` spheres (`Sphere::hit_distance`'s
+/// names), as columns so the pass over them is the same operation per lane.
+#[derive(Debug, Clone, Copy)]
+struct Figures<const N: usize> {
+    b: [f64; N],
+    c: [f64; N],
+    disc: [f64; N],
 }
 
-impl Quadratic {
-    /// The second pass: the root that counts, as `Sphere::hit_distance`
-    /// picks it, or infinity.
+impl<const N: usize> Figures<N> {
+    /// The second pass for sphere `i`: the root that counts, as
+    /// `Sphere::hit_distance` picks it, or infinity.
     #[inline(always)]
-    fn root(self, t_max_m: f64) -> f64 {
-        let Quadratic { b, c, disc } = self;
+    fn root(&self, i: usize, t_max_m: f64) -> f64 {
+        let (b, c, disc) = (self.b[i], self.c[i], self.disc[i]);
         let q = b + disc.sqrt().copysign(b);
         if c > 0.0 {
             let near = c / q;
@@ -119,15 +127,19 @@ impl SphereBatch {
         Some(batch)
     }
 
-    /// The first pass over every sphere: no square root, no division, no
-    /// branch. Returns the figures and a bit per sphere the ray may hit
-    /// within t_max (the others are behind it, beyond t_max or missed).
+    /// The first pass over the first `N` columns (at least `len`): no square
+    /// root, no division, no branch, the same operations in every lane so
+    /// they run as vector instructions. Returns the figures and a bit per
+    /// sphere the ray may hit within t_max (the others are behind it, beyond
+    /// t_max or missed); the columns past `len` are masked out.
     #[inline(always)]
     #[allow(clippy::needless_range_loop)] // the columns are indexed together
-    fn candidates(&self, ray: &Ray, t_max_m: f64, out: &mut [Quadratic; MAX_SPHERES]) -> u32 {
+    fn candidates<const N: usize>(&self, ray: &Ray, t_max_m: f64) -> (u32, Figures<N>) {
+        debug_assert!(self.len <= N && N <= MAX_SPHERES);
         let (o, d) = (ray.origin, ray.dir);
-        let mut mask = 0u32;
-        for i in 0..self.len {
+        let mut figures = Figures { b: [0.0; N], c: [0.0; N], disc: [0.0; N] };
+        let mut may_hit = [false; N];
+        for i in 0..N {
             let (fx, fy, fz) = (o.x - self.cx[i], o.y - self.cy[i], o.z - self.cz[i]);
             let radius = self.radius[i];
             let b = -(fx * d.x + fy * d.y + fz * d.z);
@@ -135,31 +147,44 @@ impl SphereBatch {
             let c = (fx * fx + fy * fy + fz * fz) - r2;
             let (px, py, pz) = (fx + b * d.x, fy + b * d.y, fz + b * d.z);
             let disc = r2 - (px * px + py * py + pz * pz);
-            let away = c > 0.0 && (b <= 0.0 || b - radius >= t_max_m);
-            out[i] = Quadratic { b, c, disc };
-            mask |= u32::from(!away & (disc >= 0.0)) << i;
+            // `&` and `|`, not `&&` and `||`: no branch in the lanes.
+            let away = (c > 0.0) & ((b <= 0.0) | (b - radius >= t_max_m));
+            (figures.b[i], figures.c[i], figures.disc[i]) = (b, c, disc);
+            may_hit[i] = !away & (disc >= 0.0);
         }
-        mask
+        let mut mask = 0u32;
+        for (i, &m) in may_hit.iter().enumerate() {
+            mask |= u32::from(m) << i;
+        }
+        (mask & ((1u32 << self.len) - 1), figures)
     }
 
     /// Distance to sphere `i` within (0, t_max_m), infinity on a miss (tests).
     #[cfg(test)]
     fn distance(&self, i: usize, ray: &Ray, t_max_m: f64) -> f64 {
-        let mut q = [Quadratic::default(); MAX_SPHERES];
-        let mask = self.candidates(ray, t_max_m, &mut q);
-        if mask & (1 << i) == 0 { f64::INFINITY } else { q[i].root(t_max_m) }
+        let (mask, figures) = self.candidates::<MAX_SPHERES>(ray, t_max_m);
+        if mask & (1 << i) == 0 { f64::INFINITY } else { figures.root(i, t_max_m) }
     }
 
     /// The nearest sphere hit within (0, t_max_m); ties go to the earlier sphere.
     #[inline]
     pub fn closest_hit(&self, ray: &Ray, t_max_m: f64) -> Option<BatchHit> {
-        let mut q = [Quadratic::default(); MAX_SPHERES];
-        let mut mask = self.candidates(ray, t_max_m, &mut q);
+        // A pass as wide as the scene's spheres: the gilded room has 8.
+        if self.len <= HALF_SPHERES {
+            self.closest_hit_n::<HALF_SPHERES>(ray, t_max_m)
+        } else {
+            self.closest_hit_n::<MAX_SPHERES>(ray, t_max_m)
+        }
+    }
+
+    #[inline(always)]
+    fn closest_hit_n<const N: usize>(&self, ray: &Ray, t_max_m: f64) -> Option<BatchHit> {
+        let (mut mask, figures) = self.candidates::<N>(ray, t_max_m);
         let mut best = BatchHit { object: u32::MAX, t_m: t_max_m };
         while mask != 0 {
             let i = mask.trailing_zeros() as usize;
             mask &= mask - 1;
-            let t = q[i].root(t_max_m);
+            let t = figures.root(i, t_max_m);
             if t < best.t_m {
                 best = BatchHit { object: self.object[i], t_m: t };
             }
@@ -170,12 +195,20 @@ impl SphereBatch {
     /// Whether a sphere other than object `skip` lies along the ray within (0, t_max_m).
     #[inline]
     pub fn any_hit(&self, ray: &Ray, t_max_m: f64, skip: u32) -> bool {
-        let mut q = [Quadratic::default(); MAX_SPHERES];
-        let mut mask = self.candidates(ray, t_max_m, &mut q);
+        if self.len <= HALF_SPHERES {
+            self.any_hit_n::<HALF_SPHERES>(ray, t_max_m, skip)
+        } else {
+            self.any_hit_n::<MAX_SPHERES>(ray, t_max_m, skip)
+        }
+    }
+
+    #[inline(always)]
+    fn any_hit_n<const N: usize>(&self, ray: &Ray, t_max_m: f64, skip: u32) -> bool {
+        let (mut mask, figures) = self.candidates::<N>(ray, t_max_m);
         while mask != 0 {
             let i = mask.trailing_zeros() as usize;
             mask &= mask - 1;
-            if self.object[i] != skip && q[i].root(t_max_m) < t_max_m {
+            if self.object[i] != skip && figures.root(i, t_max_m) < t_max_m {
                 return true;
             }
         }
@@ -287,7 +320,26 @@ mod tests {
     /// (the same operations in the same order), with and without a t_max cut.
     #[test]
     fn batch_distances_equal_the_scalar_test() {
-        let spheres = spheres();
+        assert_batch_equals_the_scalar_test(&spheres());
+    }
+
+    /// The same with more spheres than the narrow first pass holds, so the
+    /// wide one runs (and with exactly as many as the narrow one holds).
+    #[test]
+    fn wide_and_full_batches_equal_the_scalar_test() {
+        let mut more = spheres();
+        more.extend([
+            Sphere { center: DVec3::new(0.6, 0.2, -0.4), radius: 0.2 },
+            Sphere { center: DVec3::new(-0.3, 1.5, -2.0), radius: 0.5 },
+            Sphere { center: DVec3::new(0.1, 0.1, 0.1), radius: 0.05 },
+            Sphere { center: DVec3::new(1.0, 2.0, -2.5), radius: 0.3 },
+        ]);
+        assert!(more.len() > HALF_SPHERES);
+        assert_batch_equals_the_scalar_test(&more);
+        assert_batch_equals_the_scalar_test(&more[..HALF_SPHERES]);
+    }
+
+    fn assert_batch_equals_the_scalar_test(spheres: &[Sphere]) {
         let batch = SphereBatch::new(spheres.iter().enumerate().map(|(i, s)| (i as u32, s.clone()))).expect("fits");
         let mut stream = SampleStream::new(7, 0, 0);
         let mut hits = 0;
@@ -378,6 +430,19 @@ mod tests {
         // About half the rays hit (origins spread past the walls, short t_max):
         // enough that agreement means something.
         assert!(hits > 5_000, "{hits} hits");
+    }
+
+    /// Regression guard: the columns past the batch's spheres hold a
+    /// zero-radius sphere at the origin, which a ray exactly through the
+    /// origin "hits"; the first pass must mask those columns out.
+    #[test]
+    fn a_ray_through_the_unused_columns_hits_nothing() {
+        // Beyond the origin along the ray, so a column's hit would come first.
+        let below = Sphere { center: DVec3::new(0.0, -3.0, 0.0), radius: 1.0 };
+        let batch = SphereBatch::new([(0, below)]).expect("fits");
+        let ray = Ray { origin: DVec3::new(0.0, 1.0, 0.0), dir: DVec3::new(0.0, -1.0, 0.0) };
+        assert_eq!(batch.closest_hit(&ray, f64::INFINITY), Some(BatchHit { object: 0, t_m: 3.0 }));
+        assert!(!batch.any_hit(&ray, f64::INFINITY, 0), "only the skipped sphere is on the ray");
     }
 
     #[test]
