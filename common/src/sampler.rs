@@ -162,8 +162,9 @@ impl SampleStream {
     ///
     /// The scramble is applied as reverse(LK(reverse(x))), and the work is
     /// arranged so each reversal is paid once: the index arrives reversed,
-    /// coordinate 0 of a point is its reversed index, and the tables of
-    /// coordinates 1 and 2 hold reversed direction numbers.
+    /// coordinate 0 of a point is its reversed index, the tables of
+    /// coordinates 1 and 2 hold reversed direction numbers, and the first two
+    /// coordinates are reversed back together, as one 64-bit word.
     #[inline]
     fn next_sobol<const N: usize>(&mut self, index_reversed: u32) -> [f64; 3] {
         let draw_key = mix64(self.key.wrapping_add(self.dimension.wrapping_mul(GOLDEN_GAMMA)));
@@ -175,14 +176,20 @@ impl SampleStream {
         let seeds = mix64(draw_key ^ 0x5eed_5eed_5eed_5eed);
         let third = if N > 2 { mix64(seeds) as u32 } else { 0 };
         let scramble_seeds = [seeds as u32, (seeds >> 32) as u32, third];
-        let mut out = [0.0; 3];
-        for (j, v) in out.iter_mut().enumerate().take(N) {
-            // The coordinate reversed, so the scramble needs no reversal on the way in.
+        // The coordinates reversed, so the scramble needs no reversal on the way in.
+        let scrambled = |j: usize| {
             let reversed = if j == 0 { shuffled } else { sobol_reversed(shuffled, j) };
-            let bits = laine_karras_permutation(reversed, scramble_seeds[j]).reverse_bits();
-            *v = (bits as f64 + 0.5) * (1.0 / 4_294_967_296.0);
+            laine_karras_permutation(reversed, scramble_seeds[j])
+        };
+        let unit = |bits: u32| (bits as f64 + 0.5) * (1.0 / 4_294_967_296.0);
+        if N == 1 {
+            return [unit(scrambled(0).reverse_bits()), 0.0, 0.0];
         }
-        out
+        // One 64-bit reversal undoes two coordinates' (it swaps the halves too).
+        let xy = (u64::from(scrambled(1)) << 32 | u64::from(scrambled(0))).reverse_bits();
+        let (x, y) = (unit((xy >> 32) as u32), unit(xy as u32));
+        let z = if N > 2 { unit(scrambled(2).reverse_bits()) } else { 0.0 };
+        [x, y, z]
     }
 }
 
