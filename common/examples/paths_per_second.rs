@@ -1,7 +1,9 @@
 //! Camera paths per second for the default scene (640 × 480 × 200 bins unless told):
 //! `cargo run --release -p lux-common --example paths_per_second -- [brute|nee|connect] [SPP] [REPEATS] [sobol|independent] [WIDTH HEIGHT] [encode]`.
 //! Prints one line per repeat and the median, for comparison with the original toy.
-//! `LUX_BENCH_SCENE=FILE.json` traces that scene instead of the gilded room.
+//! `LUX_BENCH_SCENE=FILE.json` traces that scene instead of the gilded room;
+//! `LUX_BENCH_ISA=baseline` runs the tracer's baseline copy where the CPU
+//! would take the AVX2 one (`lux_common::isa`).
 //! Each repeat times tracing (`render_unit` over all 64 × 64 tiles, one unit
 //! per tile) and, separately, the allocation and zeroing of the tiles'
 //! histograms; with `encode` also the chunk encoding a local render does
@@ -10,8 +12,9 @@
 use lux_common::chunk::{ChunkInfo, encode_chunk};
 use lux_common::estimator::Estimator;
 use lux_common::histogram::TileHistogram;
+use lux_common::isa::Isa;
 use lux_common::job::{PlanShape, plan_units};
-use lux_common::render::render_unit;
+use lux_common::render::render_unit_on;
 use lux_common::sampler::Sampler;
 use lux_common::scene::Scene;
 use lux_common::settings::RenderSettingsSpec;
@@ -44,6 +47,11 @@ fn main() {
         }
         None => Scene::gilded_room(),
     };
+    let isa = match std::env::var("LUX_BENCH_ISA").as_deref() {
+        Ok("baseline") => Isa::Baseline,
+        Ok("avx2") => Isa::avx2().expect("this CPU has AVX2 and FMA"),
+        _ => Isa::best(),
+    };
     let units = plan_units(width, height, spp, PlanShape { tile_size: 64, batch_spp: spp });
     let paths = width as f64 * height as f64 * spp as f64;
     let mut rates = Vec::new();
@@ -57,7 +65,7 @@ fn main() {
         let mut dropped = 0;
         for unit in &units {
             let traced = Instant::now();
-            let hist = render_unit(&scene, &settings, unit).expect("render");
+            let hist = render_unit_on(&scene, &settings, unit, isa).expect("render");
             trace_s += traced.elapsed().as_secs_f64();
             dropped += hist.dropped;
             if encode {
@@ -75,8 +83,9 @@ fn main() {
         }
         rates.push(paths / trace_s);
         println!(
-            "run {run}: {estimator:?} {sampler:?} {width}x{height} {spp} spp: trace {trace_s:.3} s, {:.3} M paths/s \
+            "run {run}: {estimator:?} {sampler:?} {width}x{height} {spp} spp, {}: trace {trace_s:.3} s, {:.3} M paths/s \
              ({dropped} dropped); histogram allocation {alloc_s:.3} s; chunk encoding {encode_s:.3} s",
+            isa.name(),
             paths / trace_s / 1e6
         );
     }

@@ -29,25 +29,37 @@ pub struct PathOutcome {
     pub dropped: u32,
 }
 
-/// Traces one camera path starting with `primary`.
-#[inline]
+/// Where a path's contributions go: finite, non-zero ones to the deposit,
+/// the count of NaN or infinite ones kept.
+struct Contributions<D> {
+    deposit: D,
+    dropped: u32,
+}
+
+impl<D: FnMut(f64, Rgb)> Contributions<D> {
+    #[inline(always)]
+    fn emit(&mut self, length_m: f64, radiance: Rgb) {
+        if radiance.is_finite() && length_m.is_finite() {
+            if radiance != DVec3::ZERO {
+                (self.deposit)(length_m, radiance);
+            }
+        } else {
+            self.dropped += 1;
+        }
+    }
+}
+
+/// Traces one camera path starting with `primary`. Always inlined, so the
+/// AVX2 copy of the tracer's loop ([`crate::isa`]) holds it.
+#[inline(always)]
 pub fn trace_path(
     scene: &Scene,
     primary: Ray,
     stream: &mut SampleStream,
     settings: &PathSettings,
-    mut deposit: impl FnMut(f64, Rgb),
+    deposit: impl FnMut(f64, Rgb),
 ) -> PathOutcome {
-    let mut outcome = PathOutcome::default();
-    let mut emit = |length_m: f64, radiance: Rgb| {
-        if radiance.is_finite() && length_m.is_finite() {
-            if radiance != DVec3::ZERO {
-                deposit(length_m, radiance);
-            }
-        } else {
-            outcome.dropped += 1;
-        }
-    };
+    let mut sink = Contributions { deposit, dropped: 0 };
     let estimator = settings.estimator;
     let has_lights = !scene.lights().is_empty();
     let connects = estimator.connects_light_vertices() && has_lights;
@@ -89,7 +101,7 @@ pub fn trace_path(
                     || object.shape.pdf_toward(prev_point, ray.dir, &hit.hit) * scene.light_pick_pdf(hit.object),
                     pdf_connection,
                 );
-                emit(length_m, beta * radiance * weight);
+                sink.emit(length_m, beta * radiance * weight);
             }
             break; // emitters absorb
         }
@@ -134,7 +146,7 @@ pub fn trace_path(
                             arrival_area_pdf,
                         );
                         let weight = power_heuristic3(pdf_light, eval.pdf, pdf_connection) / pdf_light;
-                        emit(length_m + ls.distance_m * medium_ior, beta * eval.f_cos * *radiance * weight);
+                        sink.emit(length_m + ls.distance_m * medium_ior, beta * eval.f_cos * *radiance * weight);
                     }
                 }
             }
@@ -147,7 +159,7 @@ pub fn trace_path(
             let lv = light_sample.and_then(|u| *light_vertex.get_or_insert_with(|| trace_light_vertex(scene, u)));
             if let Some(lv) = lv {
                 if let Some(c) = connect(scene, &sp, &object.material, point, hit.hit.normal, &lv) {
-                    emit(length_m + c.distance_m + lv.light_distance_m, beta * c.contribution);
+                    sink.emit(length_m + c.distance_m + lv.light_distance_m, beta * c.contribution);
                 }
             }
         }
@@ -176,7 +188,7 @@ pub fn trace_path(
         medium_ior = bs.medium_ior;
         ray = Ray::spawn(point, hit.hit.normal, bs.wi);
     }
-    outcome
+    PathOutcome { dropped: sink.dropped }
 }
 
 /// An emitter's area pdf of a light path starting at one of its points: its pick probability over its area.
@@ -198,7 +210,7 @@ struct Connection {
 /// shading `sp`, material `material`) to the light vertex `lv`: both BSDFs,
 /// the geometry between them, visibility, and the weight of the connection
 /// against next-event estimation and the BSDF sample at the light vertex.
-#[inline]
+#[inline(always)] // in the AVX2 copy of the tracer's loop (crate::isa)
 fn connect(
     scene: &Scene,
     sp: &ShadingPoint,

@@ -7,7 +7,8 @@
 //! (seed, pixel, sample), the path [`integrator`], the per-tile
 //! [`histogram::TileHistogram`] it deposits into, and the
 //! [`chunk`] codec that carries a histogram as an OpenEXR file.
-//! [`render::render_unit`] ties them together for one [`job::Unit`].
+//! [`render::render_unit`] ties them together for one [`job::Unit`], on the
+//! widest instruction set the CPU has ([`isa::Isa`]).
 
 pub mod aggregate;
 pub mod budget;
@@ -20,6 +21,7 @@ pub mod estimator;
 pub mod filter;
 pub mod histogram;
 pub mod integrator;
+pub mod isa;
 pub mod job;
 pub mod light_path;
 pub mod material;

@@ -4,6 +4,7 @@ use crate::camera::Camera;
 use crate::filter::PixelFilter;
 use crate::histogram::TileHistogram;
 use crate::integrator::trace_path;
+use crate::isa::Isa;
 use crate::job::{TileRect, Unit};
 use crate::pulse::arrival_s;
 use crate::pulse_kernel::DepositKernel;
@@ -46,8 +47,19 @@ fn check_unit(settings: &RenderSettings, unit: &Unit) -> Result<(), RenderError>
 
 /// Traces `unit` and returns its tile histogram (sums, not means). Rows of
 /// the tile run in parallel on rayon's pool; each pixel's samples run in
-/// order, so the result is bit-identical whatever the thread count.
+/// order, so the result is bit-identical whatever the thread count (and
+/// whatever the instruction set: [`Isa::best`] picks it).
 pub fn render_unit(scene: &Scene, settings: &RenderSettings, unit: &Unit) -> Result<TileHistogram, RenderError> {
+    render_unit_on(scene, settings, unit, Isa::best())
+}
+
+/// [`render_unit`] with the tracer's loop run as `isa` (tests and benchmarks compare them).
+pub fn render_unit_on(
+    scene: &Scene,
+    settings: &RenderSettings,
+    unit: &Unit,
+    isa: Isa,
+) -> Result<TileHistogram, RenderError> {
     check_unit(settings, unit)?;
     let tile = unit.tile;
     let camera = scene.camera(settings.width() as f64 / settings.height() as f64);
@@ -62,19 +74,25 @@ pub fn render_unit(scene: &Scene, settings: &RenderSettings, unit: &Unit) -> Res
         .par_chunks_mut(row_len)
         .enumerate()
         .map(|(row, data)| {
-            let mut dropped = 0u64;
-            for (col, px) in data.chunks_exact_mut(stride).enumerate() {
-                dropped += trace_pixel(
-                    scene,
-                    &camera,
-                    settings,
-                    unit,
-                    tile.x0 + col as u32,
-                    tile.y0 + row as u32,
-                    |length_m, radiance| kernel.deposit(arrival_s(length_m), radiance, px),
-                );
-            }
-            dropped
+            isa.run(
+                #[inline(always)]
+                || {
+                    let mut dropped = 0u64;
+                    for (col, px) in data.chunks_exact_mut(stride).enumerate() {
+                        dropped += trace_pixel(
+                            scene,
+                            &camera,
+                            settings,
+                            unit,
+                            tile.x0 + col as u32,
+                            tile.y0 + row as u32,
+                            #[inline(always)]
+                            |length_m, radiance| kernel.deposit(arrival_s(length_m), radiance, px),
+                        );
+                    }
+                    dropped
+                },
+            )
         })
         .sum();
     hist.dropped = dropped;
@@ -102,7 +120,7 @@ pub fn render_unit_steady(scene: &Scene, settings: &RenderSettings, unit: &Unit)
 }
 
 /// All of the unit's samples of frame pixel (x, y); returns the dropped count.
-#[inline]
+#[inline(always)]
 fn trace_pixel(
     scene: &Scene,
     camera: &Camera,
@@ -127,7 +145,17 @@ fn trace_pixel(
                 camera.ray((x as f64 + 0.5 + offset.x) / w, (y as f64 + 0.5 + offset.y) / h)
             }
         };
-        dropped += trace_path(scene, ray, &mut stream, settings.path(), &mut deposit).dropped as u64;
+        dropped += trace_path(
+            scene,
+            ray,
+            &mut stream,
+            settings.path(),
+            // Not `&mut deposit`: called through `&mut F`, the deposit stayed out of line.
+            #[allow(clippy::redundant_closure)]
+            #[inline(always)]
+            |length_m, radiance| deposit(length_m, radiance),
+        )
+        .dropped as u64;
     }
     dropped
 }

@@ -7,6 +7,7 @@ mod determinism;
 mod estimators;
 mod extremes;
 mod gilded_digest;
+mod isa;
 mod meshes;
 mod mitsuba;
 mod physics;

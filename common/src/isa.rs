@@ -1,0 +1,86 @@
+//! Which instruction set the tracer's loop runs as: the baseline, or AVX2 with FMA where the CPU has them.
+//!
+//! The release build targets baseline x86-64 (SSE2: two f64 lanes), so its
+//! binaries run on any x86-64 machine. The tracer's loop is compiled a second
+//! time with AVX2 and FMA enabled (four f64 lanes; the sphere pass of
+//! [`crate::shape_batch`] and the deposit of [`crate::pulse_kernel`] use
+//! them), and [`Isa::run`] picks that copy when the running CPU has both.
+//!
+//! Both copies compute the same f64 results bit for bit: Rust never fuses a
+//! multiply and an add unless the code asks (this code does not), and every
+//! other operation is IEEE-exact in either instruction set. The test
+//! `isa::both_copies_trace_the_same_histograms`
+//! (in `tests/it`) checks it on the
+//! machine it runs on, and the digest tests pin the baseline's results.
+//!
+//! This file holds the workspace's only `unsafe`: calling the AVX2 copy,
+//! which is sound only on a CPU that has AVX2 and FMA, and an [`Isa::Avx2`]
+//! is only made after checking that.
+
+/// An instruction set the tracer's loop is compiled for (a closed set).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Isa {
+    /// What the build targets (x86-64: SSE2).
+    Baseline,
+    /// AVX2 and FMA (x86-64-v3 CPUs: Intel since 2013, AMD since 2015).
+    #[cfg(target_arch = "x86_64")]
+    Avx2 {
+        /// Private: only [`Isa::avx2`] makes one, after checking the CPU.
+        _checked: Checked,
+    },
+}
+
+/// Proof that the running CPU was checked for AVX2 and FMA.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Checked(());
+
+impl Isa {
+    /// The widest instruction set of this list the running CPU has (checked once, then cached by std).
+    pub fn best() -> Isa {
+        Isa::avx2().unwrap_or(Isa::Baseline)
+    }
+
+    /// AVX2 with FMA, if the running CPU has both.
+    pub fn avx2() -> Option<Isa> {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+            return Some(Isa::Avx2 { _checked: Checked(()) });
+        }
+        None
+    }
+
+    /// The name used in logs and benchmarks.
+    pub fn name(self) -> &'static str {
+        match self {
+            Isa::Baseline => "baseline",
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2 { .. } => "avx2",
+        }
+    }
+
+    /// Runs `f` compiled for this instruction set. `f` and what it inlines
+    /// (the tracer's hot functions are `#[inline(always)]` for this) take
+    /// the instruction set; calls it does not inline run as the baseline.
+    #[inline(always)]
+    pub fn run<R>(self, f: impl FnOnce() -> R) -> R {
+        match self {
+            Isa::Baseline => f(),
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2 { .. } => {
+                #[allow(unsafe_code)]
+                // SAFETY: an `Isa::Avx2` exists only where `Isa::avx2` found
+                // the CPU to have AVX2 and FMA, the features `run_avx2` enables.
+                unsafe {
+                    run_avx2(f)
+                }
+            }
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx,avx2,fma")]
+#[inline]
+fn run_avx2<R>(f: impl FnOnce() -> R) -> R {
+    f()
+}
