@@ -394,6 +394,16 @@ mod tests {
             Quad::new(DVec3::new(0.2, 0.3, -0.5), DVec3::new(0.1, 0.0, 0.0), DVec3::new(0.0, 0.1, 0.05)),
         ]
         .map(|q| q.expect("valid quad"));
+        assert_quad_batch_equals_the_scalar_test(&room);
+        // Ten quads, overlapping: the room's again, shifted half a metre.
+        let shifted = room
+            .clone()
+            .map(|q| Quad::new(q.corner() + DVec3::new(0.5, 0.0, 0.0), q.edge_u(), q.edge_v()).expect("valid quad"));
+        let twice: Vec<Quad> = room.iter().chain(&shifted).cloned().collect();
+        assert_quad_batch_equals_the_scalar_test(&twice);
+    }
+
+    fn assert_quad_batch_equals_the_scalar_test(room: &[Quad]) {
         let batch = QuadBatch::new(room.iter().enumerate().map(|(i, q)| (2 * i as u32 + 1, q.clone()))).expect("fits");
         let mut stream = SampleStream::new(11, 0, 0);
         let mut hits = 0;
