@@ -10,8 +10,9 @@
 mod terrain;
 
 use lux_common::aggregate::Aggregate;
+use lux_common::isa::Isa;
 use lux_common::job::{SampleRange, TileRect, Unit};
-use lux_common::render::render_unit;
+use lux_common::render::render_unit_on;
 use lux_common::scene::{AssetError, AssetResolver, MeshRef, Scene, sha256_hex};
 use lux_common::settings::RenderSettingsSpec;
 use lux_common::shape::Shape;
@@ -33,8 +34,13 @@ fn paths_per_second(scene: &Scene, spp: u64) -> f64 {
         tile: TileRect { x0: 0, y0: 0, width: 320, height: 240 },
         samples: SampleRange { start: 0, count: spp },
     };
+    // LUX_BENCH_ISA=baseline: the tracer's baseline copy where the CPU would take the AVX2 one.
+    let isa = match std::env::var("LUX_BENCH_ISA").as_deref() {
+        Ok("baseline") => Isa::Baseline,
+        _ => Isa::best(),
+    };
     let start = Instant::now();
-    render_unit(scene, &s, &unit).expect("render");
+    render_unit_on(scene, &s, &unit, isa).expect("render");
     (320 * 240) as f64 * spp as f64 / start.elapsed().as_secs_f64()
 }
 
