@@ -2,16 +2,16 @@
 //!
 //! The release build targets baseline x86-64 (SSE2: two f64 lanes), so its
 //! binaries run on any x86-64 machine. The tracer's loop is compiled a second
-//! time with AVX2 and FMA enabled (four f64 lanes; the sphere pass of
-//! [`crate::shape_batch`] and the deposit of [`crate::pulse_kernel`] use
-//! them), and [`Isa::run`] picks that copy when the running CPU has both.
+//! time with AVX2 and FMA enabled (four f64 lanes, used first of all by the
+//! sphere pass of [`crate::shape_batch`]), and [`Isa::run`] picks that copy
+//! when the running CPU has both (README, "The sphere pass at a fixed width,
+//! and an AVX2 copy of the tracer", has what it gains).
 //!
 //! Both copies compute the same f64 results bit for bit: Rust never fuses a
 //! multiply and an add unless the code asks (this code does not), and every
 //! other operation is IEEE-exact in either instruction set. The test
-//! `isa::both_copies_trace_the_same_histograms`
-//! (in `tests/it`) checks it on the
-//! machine it runs on, and the digest tests pin the baseline's results.
+//! `isa::both_copies_trace_the_same_histograms` (in `tests/it`) checks it on
+//! the machine it runs on, and the digest tests pin the baseline's results.
 //!
 //! This file holds the workspace's only `unsafe`: calling the AVX2 copy,
 //! which is sound only on a CPU that has AVX2 and FMA, and an [`Isa::Avx2`]

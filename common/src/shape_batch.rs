@@ -14,8 +14,9 @@
 //!
 //! The spheres' first pass runs over a fixed number of columns, 8 (the
 //! gilded room's spheres) or 16, and keeps its figures as columns: the loop
-//! then compiles to vector instructions, and the figures need no per-ray
-//! array cleared first (README, "The sphere pass at a fixed width").
+//! then compiles to vector instructions, and as every column is written the
+//! compiler drops the figures' clearing (README, "The sphere pass at a fixed
+//! width, and an AVX2 copy of the tracer").
 //!
 //! [`Shape::hit_primitive`]: crate::shape::Shape::hit_primitive
 
