@@ -47,10 +47,9 @@ fn main() {
         }
         None => Scene::gilded_room(),
     };
-    let isa = match std::env::var("LUX_BENCH_ISA").as_deref() {
-        Ok("baseline") => Isa::Baseline,
-        Ok("avx2") => Isa::avx2().expect("this CPU has AVX2 and FMA"),
-        _ => Isa::best(),
+    let isa = match std::env::var("LUX_BENCH_ISA") {
+        Ok(name) => Isa::named(&name).expect("LUX_BENCH_ISA"),
+        Err(_) => Isa::best(),
     };
     let units = plan_units(width, height, spp, PlanShape { tile_size: 64, batch_spp: spp });
     let paths = width as f64 * height as f64 * spp as f64;

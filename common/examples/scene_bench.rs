@@ -35,9 +35,9 @@ fn paths_per_second(scene: &Scene, spp: u64) -> f64 {
         samples: SampleRange { start: 0, count: spp },
     };
     // LUX_BENCH_ISA=baseline: the tracer's baseline copy where the CPU would take the AVX2 one.
-    let isa = match std::env::var("LUX_BENCH_ISA").as_deref() {
-        Ok("baseline") => Isa::Baseline,
-        _ => Isa::best(),
+    let isa = match std::env::var("LUX_BENCH_ISA") {
+        Ok(name) => Isa::named(&name).expect("LUX_BENCH_ISA"),
+        Err(_) => Isa::best(),
     };
     let start = Instant::now();
     render_unit_on(scene, &s, &unit, isa).expect("render");

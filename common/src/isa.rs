@@ -49,6 +49,16 @@ impl Isa {
         None
     }
 
+    /// The instruction set of that [`Isa::name`], if this CPU has it
+    /// (benchmarks choose a copy by name).
+    pub fn named(name: &str) -> Result<Isa, String> {
+        match name {
+            "baseline" => Ok(Isa::Baseline),
+            "avx2" => Isa::avx2().ok_or_else(|| "this CPU has no AVX2 and FMA".to_string()),
+            other => Err(format!("unknown instruction set {other:?}: baseline or avx2")),
+        }
+    }
+
     /// The name used in logs and benchmarks.
     pub fn name(self) -> &'static str {
         match self {

@@ -10,6 +10,14 @@ use lux_common::scene_file::load;
 use lux_common::settings::RenderSettingsSpec;
 use std::collections::BTreeMap;
 
+#[test]
+fn copies_are_named_as_they_name_themselves() {
+    assert_eq!(Isa::named("baseline"), Ok(Isa::Baseline));
+    assert_eq!(Isa::named(Isa::best().name()), Ok(Isa::best()));
+    let err = Isa::named("sse9").expect_err("no such set");
+    assert!(err.contains("sse9") && err.contains("baseline or avx2"), "{err}");
+}
+
 /// Regression guard for the dispatch: the AVX2 copy gives the baseline's
 /// sums bit for bit, for each estimator and sampler, in the gilded room
 /// (the sphere batch) and the Cornell box (quads and meshes: the BVH). On a
