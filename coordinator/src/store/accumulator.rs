@@ -63,11 +63,7 @@ impl Accumulator {
 
     pub fn encode(&self) -> Vec<u8> {
         let header = serde_json::to_vec(&self.header).expect("a header always serialises");
-        let mut raw = Vec::with_capacity(self.sums.len() * 8);
-        for v in &self.sums {
-            raw.extend_from_slice(&v.to_le_bytes());
-        }
-        let payload = lz4_flex::compress_prepend_size(&raw);
+        let payload = lz4_flex::compress_prepend_size(&le_bytes(&self.sums));
         let mut out = Vec::with_capacity(8 + 16 + header.len() + payload.len() + 4);
         out.extend_from_slice(MAGIC);
         out.extend_from_slice(&(header.len() as u64).to_le_bytes());
@@ -102,12 +98,21 @@ impl Accumulator {
         if payload.len() != payload_len {
             return Err(AccumulatorError::Truncated);
         }
-        let raw = lz4_flex::decompress_size_prepended(payload).map_err(|e| AccumulatorError::Payload(e.to_string()))?;
         let expected = header.tile.pixel_count() * header.bin_count as usize * 3;
-        if raw.len() != expected * 8 {
-            return Err(AccumulatorError::Payload(format!("{} bytes, expected {}", raw.len(), expected * 8)));
+        let payload_error = |e: lz4_flex::block::DecompressError| AccumulatorError::Payload(e.to_string());
+        let (size, compressed) = lz4_flex::block::uncompressed_size(payload).map_err(payload_error)?;
+        if size != expected * 8 {
+            return Err(AccumulatorError::Payload(format!("{size} bytes, expected {}", expected * 8)));
         }
-        let sums = raw.chunks_exact(8).map(|b| f64::from_le_bytes(b.try_into().expect("8 bytes"))).collect();
+        // Straight into the sums, not through a byte buffer and a copy: the
+        // store's reads are most of finalising a multi-shard volume.
+        let mut sums = vec![0.0f64; expected];
+        let written =
+            lz4_flex::block::decompress_into(compressed, bytemuck::cast_slice_mut(&mut sums)).map_err(payload_error)?;
+        if written != size {
+            return Err(AccumulatorError::Payload(format!("{written} bytes, expected {size}")));
+        }
+        sums.iter_mut().for_each(|v| *v = f64::from_le_bytes(v.to_ne_bytes()));
         Ok(Accumulator { header, sums })
     }
 
@@ -125,6 +130,15 @@ impl Accumulator {
         let mut header = vec![0u8; len as usize];
         file.read_exact(&mut header).map_err(|_| AccumulatorError::Truncated)?;
         serde_json::from_slice(&header).map_err(|e| AccumulatorError::Header(e.to_string()))
+    }
+}
+
+/// The sums as little-endian bytes: borrowed where that is the machine's order.
+fn le_bytes(sums: &[f64]) -> std::borrow::Cow<'_, [u8]> {
+    if cfg!(target_endian = "little") {
+        std::borrow::Cow::Borrowed(bytemuck::cast_slice(sums))
+    } else {
+        std::borrow::Cow::Owned(sums.iter().flat_map(|v| v.to_le_bytes()).collect())
     }
 }
 
