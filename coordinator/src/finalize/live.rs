@@ -6,7 +6,7 @@
 //! recomputed) the shard of the brightest bin.
 
 use super::png::encode_png;
-use super::tonemap::{LuminanceHistogram, luminance, movie_exposure};
+use super::tonemap::{LuminanceHistogram, cell_of, luminance, movie_exposure};
 use super::{FinalizeError, output_error};
 use crate::store::{Accumulator, AccumulatorHeader, JobStore};
 use lux_common::emitter_mask::{EmitterMask, emitter_mask};
@@ -237,10 +237,10 @@ fn shard_histograms(
         for (i, px) in acc.sums.chunks_exact(k * 3).enumerate() {
             let masked = mask.is_masked(t.x0 + i as u32 % t.width, t.y0 + i as u32 / t.width);
             for c in px.chunks_exact(3) {
-                let y = luminance([(c[0] / n) as f32, (c[1] / n) as f32, (c[2] / n) as f32]);
-                all.add(y);
+                let cell = cell_of(luminance([(c[0] / n) as f32, (c[1] / n) as f32, (c[2] / n) as f32]));
+                all.add_cell(cell);
                 if !masked {
-                    unmasked.add(y);
+                    unmasked.add_cell(cell);
                 }
             }
         }

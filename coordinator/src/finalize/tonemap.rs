@@ -27,15 +27,72 @@ pub fn luminance(rgb: [f32; 3]) -> f64 {
     0.2126 * rgb[0] as f64 + 0.7152 * rgb[1] as f64 + 0.0722 * rgb[2] as f64
 }
 
+/// Where a luminance falls in a [`LuminanceHistogram`]: a cell, or `None`
+/// for the zeros (not positive, or not finite). Worked out once per voxel
+/// when it goes into two histograms.
+pub fn cell_of(y: f64) -> Option<usize> {
+    if !(y > 0.0) || !y.is_finite() {
+        return None;
+    }
+    Some(cell_from_bits(y).unwrap_or_else(|| cell_by_formula(y)))
+}
+
+/// The definition: `floor((log2 y + 200) · 8)`, clamped to the cells.
+fn cell_by_formula(y: f64) -> usize {
+    let cell = ((y.log2() - LOWEST_STOP) * CELLS_PER_STOP).floor();
+    cell.clamp(0.0, STOPS * CELLS_PER_STOP - 1.0) as usize
+}
+
+/// 2^(j/8) for j = 1..=7: where the eighths of a stop start within an octave.
+const EIGHTHS: [f64; 7] = [
+    1.0905077326652577,
+    1.189207115002721,
+    1.2968395546510096,
+    std::f64::consts::SQRT_2,
+    1.5422108254079407,
+    1.681792830507429,
+    1.8340080864093424,
+];
+/// Mantissas this close (relative) to an eighth's edge go to the formula:
+/// its log2 and rounding are off by ~1e-13 of a cell, and this margin is
+/// 1e-8 of one.
+const EDGE_MARGIN: f64 = 1e-9;
+
+/// [`cell_by_formula`] without the `log2` (a third of measuring a volume):
+/// the exponent's octave, and which eighth of it the mantissa is in. `None`
+/// (use the formula) for subnormals and mantissas near an eighth's edge.
+fn cell_from_bits(y: f64) -> Option<usize> {
+    let bits = y.to_bits();
+    let exponent = ((bits >> 52) & 0x7ff) as i64;
+    if exponent == 0 {
+        return None;
+    }
+    let mantissa = f64::from_bits((bits & ((1 << 52) - 1)) | (1023 << 52));
+    if !(1.0 + EDGE_MARGIN..=2.0 * (1.0 - EDGE_MARGIN)).contains(&mantissa) {
+        return None;
+    }
+    let mut eighth = 0;
+    for edge in EIGHTHS {
+        if (mantissa - edge).abs() < edge * EDGE_MARGIN {
+            return None;
+        }
+        eighth += (mantissa >= edge) as i64;
+    }
+    let cell = (exponent - 1023) * CELLS_PER_STOP as i64 + eighth - (LOWEST_STOP * CELLS_PER_STOP) as i64;
+    Some(cell.clamp(0, (STOPS * CELLS_PER_STOP) as i64 - 1) as usize)
+}
+
 impl LuminanceHistogram {
     pub fn add(&mut self, y: f64) {
-        if !(y > 0.0) || !y.is_finite() {
-            self.zeros += 1;
-            return;
+        self.add_cell(cell_of(y));
+    }
+
+    /// Adds a voxel by its [`cell_of`].
+    pub fn add_cell(&mut self, cell: Option<usize>) {
+        match cell {
+            Some(cell) => self.counts[cell] += 1,
+            None => self.zeros += 1,
         }
-        let cell = ((y.log2() - LOWEST_STOP) * CELLS_PER_STOP).floor();
-        let cell = cell.clamp(0.0, self.counts.len() as f64 - 1.0) as usize;
-        self.counts[cell] += 1;
     }
 
     pub fn merge(&mut self, other: &LuminanceHistogram) {
@@ -172,6 +229,54 @@ pub(super) fn curve(x: f64) -> u8 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The cell from the float's bits is the formula's, everywhere: on
+    /// random positive floats of every exponent, and within 300 floats of
+    /// every eighth-of-a-stop edge over the cells' whole range and beyond
+    /// (where the bits and the formula could part).
+    #[test]
+    fn cells_from_bits_equal_the_formula() {
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = || {
+            state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
+            let mut z = state;
+            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+            z ^ (z >> 31)
+        };
+        let check = |y: f64| {
+            assert_eq!(cell_of(y), Some(cell_by_formula(y)), "y = {y:e} ({:#x})", y.to_bits());
+        };
+        let mut by_bits = 0;
+        let random = 2_000_000;
+        for _ in 0..random {
+            let y = f64::from_bits(next() >> 1);
+            if y > 0.0 && y.is_finite() {
+                check(y);
+                by_bits += cell_from_bits(y).is_some() as u64;
+            }
+        }
+        // Most voxels take the fast path: the test would pass with the formula alone.
+        assert!(by_bits > random * 99 / 100, "{by_bits} of {random} by the bits");
+        for exponent in -1030..=1030 {
+            for j in 0..8 {
+                let edge = 2f64.powf(exponent as f64 + j as f64 / 8.0);
+                for step in -300i64..=300 {
+                    let y = f64::from_bits((edge.to_bits() as i64 + step) as u64);
+                    if y > 0.0 && y.is_finite() {
+                        check(y);
+                    }
+                }
+            }
+        }
+        for y in [f64::MIN_POSITIVE, 5e-324, 1e-300, 1e-61, 2f64.powi(-200), 2f64.powi(200), 1e300, f64::MAX] {
+            check(y);
+        }
+        assert_eq!(cell_of(0.0), None);
+        assert_eq!(cell_of(-1.0), None);
+        assert_eq!(cell_of(f64::NAN), None);
+        assert_eq!(cell_of(f64::INFINITY), None);
+    }
 
     #[test]
     fn black_volume_has_unit_exposure() {
