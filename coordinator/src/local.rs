@@ -1,7 +1,7 @@
 //! The local render: coordinator and worker in one process, through the same store as a cluster (traced units are merged
 //! directly, without the chunk round trip; a one-shard volume is merged in memory and written at checkpoints).
 
-use crate::finalize::{ExrPrecision, FinalReport, MergedVolume, MovieEncoder};
+use crate::finalize::{ExrPrecision, FinalReport, KeptWhileTracing, MergedVolume, MovieEncoder, VolumeMeasure};
 use crate::job::JobSpec;
 use crate::state::{Coordinator, CoordinatorConfig, Registry};
 use crate::store::Store;
@@ -132,11 +132,15 @@ pub fn render_local(
     // finalises from it, and writes the store only at checkpoints: merging
     // every unit into the store (LZ4 and a write of its tile each time) took
     // 12 % of a 160 × 120 render's CPU from the tracer.
+    // A larger fresh render of one unit per tile measures each tile for the
+    // movie's exposure as it merges it, so finalisation reads the store
+    // once, not twice (the first read was 1.9 s of the toy's workload).
     let volume = MergedVolume::for_job(job);
-    let volume = std::thread::scope(|scope| -> anyhow::Result<Option<MergedVolume>> {
+    let measure = if volume.is_none() { VolumeMeasure::while_tracing(job) } else { None };
+    let kept = std::thread::scope(|scope| -> anyhow::Result<KeptWhileTracing> {
         let (sender, receiver) = std::sync::mpsc::sync_channel::<(Unit, TileHistogram)>(1);
-        let ingester = scope.spawn(|| -> anyhow::Result<Option<MergedVolume>> {
-            let mut volume = volume;
+        let ingester = scope.spawn(|| -> anyhow::Result<KeptWhileTracing> {
+            let (mut volume, mut measure) = (volume, measure);
             let mut written = Instant::now();
             let merged = receiver.into_iter().try_for_each(|(unit, mut hist)| -> anyhow::Result<()> {
                 match &mut volume {
@@ -151,6 +155,9 @@ pub fn render_local(
                     }
                     None => {
                         coordinator.merge_traced(&job.job.id, unit.index, &mut hist)?;
+                        if let Some(m) = &mut measure {
+                            m.add_traced(&unit, &hist, job.job.settings.spp());
+                        }
                     }
                 }
                 bar.inc(1);
@@ -169,7 +176,7 @@ pub fn render_local(
                     (Err(_), Ok(_)) => {} // the merge's own error is returned
                 }
             }
-            merged.map(|()| volume)
+            merged.map(|()| KeptWhileTracing { volume, measure })
         });
         for unit in &missing {
             if options.stop.as_ref().is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed)) {
@@ -187,7 +194,7 @@ pub fn render_local(
         ingester.join().map_err(|_| anyhow::anyhow!("the ingest thread panicked"))?
     })?;
     let render_seconds = started.elapsed().as_secs_f64();
-    let traced_all = job.is_complete() || volume.as_ref().is_some_and(MergedVolume::holds_all);
+    let traced_all = job.is_complete() || kept.volume.as_ref().is_some_and(MergedVolume::holds_all);
     if !traced_all && options.stop.as_ref().is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed)) {
         bar.abandon();
         return Err(Interrupted { kept: job.progress().0, total }.into());
@@ -197,20 +204,19 @@ pub fn render_local(
     // a finished render) has no upload left to complete it.
     entry.begin_finalizing();
     let (peak_rss, finalize_time) = (std::cell::Cell::new(None), std::cell::Cell::new(0.0));
-    let report =
-        entry.finalize_into(&options.out, volume, options.precision, options.movie, |_, finalize_seconds| {
-            peak_rss.set(peak_rss_bytes());
-            finalize_time.set(finalize_seconds);
-            serde_json::json!({
-                "timings": { "render_seconds": render_seconds, "finalize_seconds": finalize_seconds },
-                "local": {
-                    "units_resumed": done_before,
-                    "camera_paths_traced_this_run": paths,
-                    "estimated_render_seconds": estimate.map(|e| e.seconds),
-                },
-                "peak_rss_bytes": peak_rss.get(),
-            })
-        })?;
+    let report = entry.finalize_into(&options.out, kept, options.precision, options.movie, |_, finalize_seconds| {
+        peak_rss.set(peak_rss_bytes());
+        finalize_time.set(finalize_seconds);
+        serde_json::json!({
+            "timings": { "render_seconds": render_seconds, "finalize_seconds": finalize_seconds },
+            "local": {
+                "units_resumed": done_before,
+                "camera_paths_traced_this_run": paths,
+                "estimated_render_seconds": estimate.map(|e| e.seconds),
+            },
+            "peak_rss_bytes": peak_rss.get(),
+        })
+    })?;
     bar.finish_and_clear();
     let finalize_seconds = finalize_time.get();
     Ok(LocalSummary {

@@ -2,16 +2,18 @@
 //!
 //! The driver loads one full-frame shard of the volume at a time (the store
 //! sized shards to a memory budget) and measures each bin (energy, luminance
-//! histogram); from all of them it knows the movie's one global exposure.
-//! Then it hands each shard to every [`OutputWriter`] in turn, and lets each
-//! writer finish. A volume of one shard is read once and kept between the
-//! two; a larger one is read twice. A new output format is one new writer in
-//! its own file.
+//! histogram; `measure`); from all of them it knows the movie's one global
+//! exposure. Then it hands each shard to every [`OutputWriter`] in turn, and
+//! lets each writer finish. A volume of one shard is read once and kept
+//! between the two; a larger one is read twice, unless `lux render` measured
+//! each tile as it merged it. A new output format is one new writer in its
+//! own file.
 
 mod exr_bins;
 mod frames;
 mod h264;
 pub mod live;
+mod measure;
 mod png;
 mod preview;
 mod record;
@@ -22,6 +24,7 @@ mod video;
 mod volume;
 
 pub use exr_bins::ExrPrecision;
+pub use measure::VolumeMeasure;
 pub use png::encode_png;
 pub use preview::preview_png;
 pub use record::write_render_record;
@@ -29,11 +32,10 @@ pub use video::{MovieEncoder, find_ffmpeg};
 pub use volume::MergedVolume;
 
 use crate::store::{Accumulator, JobStore, StoreError};
-use lux_common::emitter_mask::{EmitterMask, emitter_mask};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
-use tonemap::{ExposureRule, LuminanceHistogram, luminance, movie_exposure};
+use tonemap::{ExposureRule, movie_exposure};
 
 #[derive(Debug, thiserror::Error)]
 pub enum FinalizeError {
@@ -64,6 +66,10 @@ pub struct FinalReport {
     /// Sum over the frame of each bin's luminance (radiance, summed over pixels).
     pub energy_curve: Vec<f64>,
     pub frames: usize,
+    /// How many times the volume was read from the store: 0 (it was in
+    /// memory), 1, or 2 (a measuring pass first, for a volume of several
+    /// shards not measured while it was traced).
+    pub store_reads: u32,
     pub dropped_contributions: u64,
     pub video: Option<PathBuf>,
     /// Why the in-process encoder made no movie (the frames stand).
@@ -130,20 +136,33 @@ pub fn finalize(
     precision: ExrPrecision,
     movie: MovieEncoder,
 ) -> Result<FinalReport, FinalizeError> {
-    finalize_from(store, None, out, precision, movie)
+    finalize_from(store, KeptWhileTracing::default(), out, precision, movie)
 }
 
-/// [`finalize`], taking the volume from `volume` instead of the store when
-/// it holds all of it (`lux render`'s copy, see [`MergedVolume`]).
+/// What `lux render` kept of the volume while it traced, so finalisation
+/// need not read it from the store (both `None` for a cluster's job).
+#[derive(Debug, Default)]
+pub struct KeptWhileTracing {
+    /// The whole volume, when it is one shard ([`MergedVolume`]).
+    pub volume: Option<MergedVolume>,
+    /// The volume's measurement, taken tile by tile as each was merged
+    /// ([`VolumeMeasure::while_tracing`]).
+    pub measure: Option<VolumeMeasure>,
+}
+
+/// [`finalize`], taking the volume from `kept.volume` instead of the store
+/// when it holds all of it, and the exposure's measurement from
+/// `kept.measure` when it covers every tile.
 pub fn finalize_from(
     store: &JobStore,
-    volume: Option<MergedVolume>,
+    kept: KeptWhileTracing,
     out: &Path,
     precision: ExrPrecision,
     movie: MovieEncoder,
 ) -> Result<FinalReport, FinalizeError> {
     // A volume in memory that holds every unit is complete; `lux render`
     // writes it to the store only if the store outlives the render.
+    let KeptWhileTracing { volume, measure: measured_while_tracing } = kept;
     let in_memory = volume.and_then(|v| v.into_planes(store));
     let (done, total) = store.progress();
     if in_memory.is_none() && done != total {
@@ -174,35 +193,46 @@ pub fn finalize_from(
         Box::new(steady::SteadyImage::new(&frame)),
         Box::new(video::Video { encoder: movie }),
     ];
-    let mut energy = vec![0.0f64; frame.bins as usize];
     let started = std::time::Instant::now();
-    let mask = emitter_mask(&store.job.scene, settings.width(), settings.height());
-    let (mut unmasked, mut all) = (LuminanceHistogram::default(), LuminanceHistogram::default());
     let shards = store.shard_count();
     // The exposure needs every bin before the first frame: a measuring pass,
-    // keeping the shard when there is only one. A larger volume is read from
-    // the store again rather than held whole (memory stays at one shard), so
-    // its frames come from the same values as a one-shard volume's.
+    // keeping the shard when there is only one, unless the render measured
+    // every tile already. A larger volume is read from the store again
+    // rather than held whole (memory stays at one shard), so its frames come
+    // from the same values as a one-shard volume's.
     let mut kept = None;
     let mut in_memory = in_memory.map(|v| v.planes);
     let from_memory = in_memory.is_some();
-    for shard in 0..shards {
-        let (first, count) = store.shard_range(shard);
-        let planes = match in_memory.take() {
-            Some(planes) => planes,
-            None => load_shard(store, &frame, shard, count as usize)?,
-        };
-        let measured: Vec<Measured> = planes.par_chunks(frame.plane_len()).map(|p| measure(p, &mask)).collect();
-        for (b, m) in measured.into_iter().enumerate() {
-            energy[first as usize + b] = m.energy;
-            unmasked.merge(&m.unmasked);
-            all.merge(&m.all);
+    let measured_while_tracing = measured_while_tracing.filter(|m| m.is_complete_for(store));
+    let measured_before = measured_while_tracing.is_some();
+    let store_reads = match (from_memory, measured_before || shards == 1) {
+        (true, _) => 0,
+        (false, true) => 1,
+        (false, false) => 2,
+    };
+    let measure = match measured_while_tracing {
+        Some(measure) => measure,
+        None => {
+            let mut measure = VolumeMeasure::empty(store);
+            for shard in 0..shards {
+                let (first, count) = store.shard_range(shard);
+                let planes = match in_memory.take() {
+                    Some(planes) => planes,
+                    None => load_shard(store, &frame, shard, count as usize)?,
+                };
+                measure.add_planes(first, &planes, frame.width);
+                if shards == 1 {
+                    kept = Some(planes);
+                }
+            }
+            measure.set_complete();
+            measure
         }
-        if shards == 1 {
-            kept = Some(planes);
-        }
-    }
-    let exposure = movie_exposure(&unmasked, &all, settings.spec().exposure_stops);
+    };
+    let measured = measure.finish();
+    let (energy, mask) = (measured.energy, measured.mask);
+    kept = kept.or(in_memory);
+    let exposure = movie_exposure(&measured.unmasked, &measured.all, settings.spec().exposure_stops);
     let measure_seconds = started.elapsed().as_secs_f64();
     // Where finalisation's time goes (LUX_LOG=lux_coordinator=debug), per
     // writer in the order of `writers`.
@@ -229,6 +259,7 @@ pub fn finalize_from(
         steady_exposure: 0.0,
         energy_curve: energy,
         frames: frame.bins as usize,
+        store_reads,
         dropped_contributions,
         video: None,
         movie_error: None,
@@ -243,6 +274,7 @@ pub fn finalize_from(
         job = %store.job.id,
         shards,
         from_memory,
+        store_reads,
         measure_seconds,
         frames_and_movie_seconds = seconds[0],
         exr_seconds = seconds[1],
@@ -285,27 +317,4 @@ fn load_shard(store: &JobStore, frame: &Frame, shard: usize, count: usize) -> Re
         });
     }
     Ok(planes)
-}
-
-/// One bin's energy and luminance histograms.
-struct Measured {
-    /// Luminance summed over the frame.
-    energy: f64,
-    /// Luminance of the pixels that see no emitter.
-    unmasked: LuminanceHistogram,
-    /// Luminance of every pixel.
-    all: LuminanceHistogram,
-}
-
-fn measure(plane: &[f64], mask: &EmitterMask) -> Measured {
-    let mut m = Measured { energy: 0.0, unmasked: LuminanceHistogram::default(), all: LuminanceHistogram::default() };
-    for (px, &masked) in plane.chunks_exact(3).zip(mask.pixels()) {
-        let y = luminance([px[0] as f32, px[1] as f32, px[2] as f32]);
-        m.energy += y;
-        m.all.add(y);
-        if !masked {
-            m.unmasked.add(y);
-        }
-    }
-    m
 }

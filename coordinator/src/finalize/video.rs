@@ -265,6 +265,7 @@ mod tests {
             emitter_pixels: 0,
             steady_exposure: 1.0,
             energy_curve: Vec::new(),
+            store_reads: 0,
             frames: 12,
             dropped_contributions: 0,
             video: None,

@@ -109,7 +109,7 @@ pub(crate) fn spawn_finalize(entry: Arc<JobEntry>, precision: ExrPrecision) {
         // The outcome is the job's phase (done or failed with the reason), logged there.
         let _ = entry.finalize_into(
             &out,
-            None,
+            crate::finalize::KeptWhileTracing::default(),
             precision,
             // In process: the images carry no ffmpeg.
             crate::finalize::MovieEncoder::H264,

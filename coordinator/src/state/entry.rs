@@ -1,7 +1,7 @@
 //! One job in the coordinator: its store and its phase, and the moves between phases.
 
 use crate::finalize::{
-    ExrPrecision, FinalReport, FinalizeError, MergedVolume, MovieEncoder, finalize_from, write_render_record,
+    ExrPrecision, FinalReport, FinalizeError, KeptWhileTracing, MovieEncoder, finalize_from, write_render_record,
 };
 use crate::store::{JobStore, StoreError};
 use lux_api::wire::{JobStatus, Phase};
@@ -194,7 +194,8 @@ impl JobEntry {
     }
 
     /// Writes the outputs into `out` (blocking; run it off the async
-    /// runtime), from `volume` when it holds the whole job, else the store, and `render.json` last, with `extra` fields given the report
+    /// runtime), from what `kept` holds of the volume and its measurement,
+    /// else the store, and `render.json` last, with `extra` fields given the report
     /// and the finalisation's seconds; the job becomes `done`, or `failed`
     /// with the reason. A full data disk (ENOSPC, EDQUOT) pauses the job
     /// instead, keeping its store: when `out` is the job's own output
@@ -203,13 +204,13 @@ impl JobEntry {
     pub fn finalize_into(
         &self,
         out: &Path,
-        volume: Option<MergedVolume>,
+        kept: KeptWhileTracing,
         precision: ExrPrecision,
         movie: MovieEncoder,
         extra: impl FnOnce(&FinalReport, f64) -> serde_json::Value,
     ) -> Result<FinalReport, FinalizeError> {
         let started = Instant::now();
-        let result = finalize_from(&self.store, volume, out, precision, movie).and_then(|report| {
+        let result = finalize_from(&self.store, kept, out, precision, movie).and_then(|report| {
             let record = extra(&report, started.elapsed().as_secs_f64());
             write_render_record(out, &self.store, &report, record)?;
             Ok(report)

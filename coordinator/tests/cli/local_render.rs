@@ -283,6 +283,73 @@ fn outputs_do_not_depend_on_the_shards() {
     }
 }
 
+/// A 16 × 8, 12-bin job of one unit per tile (two 8 × 8 tiles, 2 spp) in
+/// three shards of 5 bins, created afresh under `name`.
+fn job_of_whole_tiles(name: &str) -> lux_coordinator::store::JobStore {
+    let dir = temp_dir(name);
+    let store = lux_coordinator::store::Store::with_shard_budget(&dir, 16 * 8 * 5 * 24).expect("store");
+    let mut spec = lux_common::job::JobSpec { tile: 8, batch_spp: None, ..Default::default() };
+    (spec.settings.width, spec.settings.height, spec.settings.spp, spec.settings.bins) = (16, 8, 2, 12);
+    spec.settings.dt_ps = 1000.0;
+    let job = store.create_job(&spec).expect("job");
+    assert_eq!((job.shard_count(), job.units().len()), (3, 2));
+    job
+}
+
+/// A fresh `lux render` of several shards and one unit per tile measures
+/// each tile for the exposure as it merges it, and finalisation then reads
+/// the store once instead of twice. Its outputs must be the measuring
+/// pass's, byte for byte (the energy curve too: both sum tile by tile), and
+/// a measurement that misses a tile must not be used.
+#[test]
+fn outputs_are_the_same_measured_while_tracing() {
+    use lux_coordinator::finalize::{ExrPrecision, KeptWhileTracing, MovieEncoder, VolumeMeasure, finalize_from};
+    let (traced, read, partial) = (
+        job_of_whole_tiles("measured-tracing"),
+        job_of_whole_tiles("measured-read"),
+        job_of_whole_tiles("measured-partial"),
+    );
+    let mut measure = VolumeMeasure::while_tracing(&traced).expect("a fresh job of whole tiles");
+    let mut missing_one = VolumeMeasure::while_tracing(&partial).expect("a fresh job of whole tiles");
+    for unit in traced.units().to_vec() {
+        let mut hist = lux_common::render::render_unit(&traced.job.scene, &traced.job.settings, &unit).expect("render");
+        read.merge_traced(unit.index, &mut hist.clone()).expect("merge");
+        partial.merge_traced(unit.index, &mut hist.clone()).expect("merge");
+        traced.merge_traced(unit.index, &mut hist).expect("merge");
+        measure.add_traced(&unit, &hist, traced.job.settings.spp());
+        if unit.index == 0 {
+            missing_one.add_traced(&unit, &hist, traced.job.settings.spp());
+        }
+    }
+    assert!(VolumeMeasure::while_tracing(&traced).is_none(), "offered to measure a job with merged units");
+    let outputs = |job: &lux_coordinator::store::JobStore, measure: Option<VolumeMeasure>| {
+        let out = job.dir().join("out");
+        let kept = KeptWhileTracing { volume: None, measure };
+        let report = finalize_from(job, kept, &out, ExrPrecision::Float, MovieEncoder::H264).expect("finalize");
+        let names = lux_coordinator::store::list_regular_files(&out);
+        let bytes: Vec<_> = names.iter().map(|f| std::fs::read(out.join(f)).expect("read")).collect();
+        (report, names, bytes)
+    };
+    let (r_traced, names, bytes_traced) = outputs(&traced, Some(measure));
+    let (r_read, names_read, bytes_read) = outputs(&read, None);
+    let (r_partial, _, bytes_partial) = outputs(&partial, Some(missing_one));
+    assert_eq!((r_traced.store_reads, r_read.store_reads, r_partial.store_reads), (1, 2, 2));
+    assert_eq!(names.len(), 27, "{names:?}");
+    assert_eq!(names, names_read);
+    for (((name, a), b), c) in names.iter().zip(&bytes_traced).zip(&bytes_read).zip(&bytes_partial) {
+        assert!(a == b, "{name} differs between measuring while tracing and measuring from the store");
+        assert!(b == c, "{name} differs with a measurement missing a tile");
+    }
+    for r in [&r_traced, &r_partial] {
+        assert_eq!(r.exposure.to_bits(), r_read.exposure.to_bits());
+        assert_eq!(
+            r.energy_curve.iter().map(|e| e.to_bits()).collect::<Vec<_>>(),
+            r_read.energy_curve.iter().map(|e| e.to_bits()).collect::<Vec<_>>()
+        );
+    }
+    assert!(r_read.energy_curve.iter().any(|&e| e > 0.0), "the movie is black");
+}
+
 /// `lux render` merges traced histograms without the chunk round trip; the
 /// store must still hold exactly what uploading each unit's chunk makes
 /// (the same f32-rounded sums, unit lists and dropped counts), or the local
