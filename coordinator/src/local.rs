@@ -1,5 +1,5 @@
 //! The local render: coordinator and worker in one process, through the same store as a cluster (traced units are merged
-//! directly, without the chunk round trip; a one-shard volume is merged in memory and written at checkpoints).
+//! directly, without the chunk round trip; a volume that fits in memory is merged there and written at checkpoints).
 
 use crate::finalize::{ExrPrecision, FinalReport, KeptWhileTracing, MergedVolume, MovieEncoder, VolumeMeasure};
 use crate::job::JobSpec;
@@ -17,9 +17,17 @@ use std::time::{Duration, Instant};
 
 /// How often, at most, a render whose volume is merged in memory writes it
 /// to the store (`--checkpoint-seconds`): what a SIGKILL can cost it in
-/// tracing to redo. Each write is the whole volume (up to one 256 MiB
-/// shard), a fraction of a second every minute.
+/// tracing to redo. Each write is the tiles merged since the last one, so
+/// over a render the whole volume once (when every unit is a whole tile).
 pub const DEFAULT_CHECKPOINT_SECONDS: u64 = 60;
+
+/// The largest volume of several time-bin shards that `lux render` merges
+/// in memory (`--volume-memory-mib`; W × H × bins × 24 bytes of f64 RGB
+/// sums), and it must also be at most half the memory available to the
+/// process when the render starts (the machine's, or its container's). A one-shard volume (at most the
+/// 256 MiB finalisation holds anyway) always is. The toy's workload,
+/// 640 × 480 × 200 bins, is 1.47 GB.
+pub const DEFAULT_VOLUME_MEMORY_MIB: u64 = 4096;
 
 #[derive(Debug, Clone)]
 pub struct LocalOptions {
@@ -35,11 +43,15 @@ pub struct LocalOptions {
     /// Trace a short pilot first and print how long tracing will take
     /// (`lux_common::estimate`) on stderr.
     pub estimate: bool,
-    /// While the volume is merged in memory (a fresh render of one shard),
+    /// While the volume is merged in memory (a fresh render that fits it),
     /// the store is written at most this often, and when tracing stops
     /// before the end (Ctrl-C, an error); zero writes it after every unit.
     /// A larger or resumed render merges every unit into the store.
     pub checkpoint_interval: Duration,
+    /// The most memory a volume of several shards may take to be merged
+    /// in memory ([`DEFAULT_VOLUME_MEMORY_MIB`]); it is also held to half
+    /// the memory available. Zero keeps only one-shard volumes in memory.
+    pub volume_memory_bytes: u64,
     /// The store outlives a finished render (`--data`, `--keep-store`), so
     /// a volume merged in memory is written whole before finalising; else
     /// it is not written at the end at all (the store is about to go).
@@ -128,14 +140,24 @@ pub fn render_local(
     // about two tiles. The histogram is merged as is, rounded as its chunk
     // would be: encoding and decoding a ZIP'd EXR per unit was most of this
     // process's fixed cost and changed nothing in the store.
-    // A fresh one-shard render merges into a volume in memory instead,
+    // A fresh render whose volume fits in memory merges into it instead,
     // finalises from it, and writes the store only at checkpoints: merging
     // every unit into the store (LZ4 and a write of its tile each time) took
-    // 12 % of a 160 × 120 render's CPU from the tracer.
+    // 12 % of a 160 × 120 render's CPU from the tracer, and reading a
+    // 6-shard volume back about half of its finalisation.
     // A larger fresh render of one unit per tile measures each tile for the
     // movie's exposure as it merges it, so finalisation reads the store
     // once, not twice (the first read was 1.9 s of the toy's workload).
-    let volume = MergedVolume::for_job(job);
+    let available = available_memory_bytes().map_or(u64::MAX, |bytes| bytes / 2);
+    let budget_bytes = options.volume_memory_bytes.min(available);
+    let volume = MergedVolume::for_job(job, budget_bytes);
+    tracing::debug!(
+        volume_bytes = MergedVolume::bytes_for(job),
+        budget_bytes,
+        shards = job.shard_count(),
+        in_memory = volume.is_some(),
+        "where the volume is merged"
+    );
     let measure = if volume.is_none() { VolumeMeasure::while_tracing(job) } else { None };
     let kept = std::thread::scope(|scope| -> anyhow::Result<KeptWhileTracing> {
         let (sender, receiver) = std::sync::mpsc::sync_channel::<(Unit, TileHistogram)>(1);
@@ -233,6 +255,21 @@ pub fn render_local(
         out: options.out.clone(),
         report,
     })
+}
+
+/// The memory this process could still take: the machine's `MemAvailable`,
+/// and, inside a container with a memory limit (cgroup v2), what is left of
+/// that limit (a container sees the host's `MemAvailable`).
+fn available_memory_bytes() -> Option<u64> {
+    let read = |path: &str| std::fs::read_to_string(path).ok();
+    let meminfo = read("/proc/meminfo")?;
+    let line = meminfo.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let machine = line.split_whitespace().nth(1)?.parse::<u64>().ok()? * 1024;
+    let number = |text: Option<String>| text.and_then(|t| t.trim().parse::<u64>().ok());
+    // "max" (no limit) parses as no number.
+    let limit = number(read("/sys/fs/cgroup/memory.max"));
+    let used = number(read("/sys/fs/cgroup/memory.current")).unwrap_or(0);
+    Some(limit.map_or(machine, |limit| machine.min(limit.saturating_sub(used))))
 }
 
 /// Peak resident set size of this process (Linux `VmHWM`).

@@ -37,13 +37,21 @@ pub struct RenderArgs {
     /// a store named by --data is always kept).
     #[arg(long = "keep-store", env = "LUX_KEEP_STORE")]
     pub keep_store: bool,
-    /// A fresh render whose volume fits one time-bin shard merges it in
-    /// memory and writes the store at most every this many seconds (and on
-    /// Ctrl-C or an error): a killed render redoes at most that much
+    /// A fresh render whose volume fits in memory (--volume-memory-mib)
+    /// merges it there and writes the store at most every this many seconds
+    /// (and on Ctrl-C or an error): a killed render redoes at most that much
     /// tracing. 0 writes after every unit, as larger renders always do.
     #[arg(long = "checkpoint-seconds", env = "LUX_CHECKPOINT_SECONDS", value_name = "SECONDS",
           default_value_t = crate::local::DEFAULT_CHECKPOINT_SECONDS)]
     pub checkpoint_seconds: u64,
+    /// A fresh render whose volume (W × H × bins × 24 bytes) is at most this
+    /// many MiB, and at most half the memory available, merges it in memory
+    /// and finalises from there, without reading the store back; a larger
+    /// one merges every unit into the store, with memory at about one
+    /// 256 MiB shard. A one-shard volume is always merged in memory.
+    #[arg(long = "volume-memory-mib", env = "LUX_VOLUME_MEMORY_MIB", value_name = "MIB",
+          default_value_t = crate::local::DEFAULT_VOLUME_MEMORY_MIB)]
+    pub volume_memory_mib: u64,
 }
 
 /// A flag the first SIGINT or SIGTERM sets (the render stops after the unit
@@ -107,6 +115,7 @@ pub fn render(args: &RenderArgs, given: &clap::ArgMatches) -> anyhow::Result<()>
         stop: Some(interrupt_flag()?),
         estimate: true,
         checkpoint_interval: std::time::Duration::from_secs(args.checkpoint_seconds),
+        volume_memory_bytes: args.volume_memory_mib.saturating_mul(1 << 20),
         keep_store: args.data.is_some() || args.keep_store,
     };
     let s = &spec.settings;

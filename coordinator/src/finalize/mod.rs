@@ -143,7 +143,7 @@ pub fn finalize(
 /// need not read it from the store (both `None` for a cluster's job).
 #[derive(Debug, Default)]
 pub struct KeptWhileTracing {
-    /// The whole volume, when it is one shard ([`MergedVolume`]).
+    /// The whole volume, when it fitted in memory ([`MergedVolume`]).
     pub volume: Option<MergedVolume>,
     /// The volume's measurement, taken tile by tile as each was merged
     /// ([`VolumeMeasure::while_tracing`]).
@@ -197,12 +197,17 @@ pub fn finalize_from(
     let shards = store.shard_count();
     // The exposure needs every bin before the first frame: a measuring pass,
     // keeping the shard when there is only one, unless the render measured
-    // every tile already. A larger volume is read from the store again
-    // rather than held whole (memory stays at one shard), so its frames come
-    // from the same values as a one-shard volume's.
+    // every tile already or holds the volume in memory. A larger volume is
+    // read from the store again rather than held whole (memory stays at one
+    // shard), so its frames come from the same values as a one-shard
+    // volume's.
     let mut kept = None;
-    let mut in_memory = in_memory.map(|v| v.planes);
+    let in_memory = in_memory.map(|v| v.planes);
     let from_memory = in_memory.is_some();
+    let plane_len = frame.plane_len();
+    let memory_shard = |first: u32, count: u32| {
+        in_memory.as_deref().map(|v| &v[first as usize * plane_len..][..count as usize * plane_len])
+    };
     let measured_while_tracing = measured_while_tracing.filter(|m| m.is_complete_for(store));
     let measured_before = measured_while_tracing.is_some();
     let store_reads = match (from_memory, measured_before || shards == 1) {
@@ -216,10 +221,11 @@ pub fn finalize_from(
             let mut measure = VolumeMeasure::empty(store);
             for shard in 0..shards {
                 let (first, count) = store.shard_range(shard);
-                let planes = match in_memory.take() {
-                    Some(planes) => planes,
-                    None => load_shard(store, &frame, shard, count as usize)?,
-                };
+                if let Some(planes) = memory_shard(first, count) {
+                    measure.add_planes(first, planes, frame.width);
+                    continue;
+                }
+                let planes = load_shard(store, &frame, shard, count as usize)?;
                 measure.add_planes(first, &planes, frame.width);
                 if shards == 1 {
                     kept = Some(planes);
@@ -231,7 +237,6 @@ pub fn finalize_from(
     };
     let measured = measure.finish();
     let (energy, mask) = (measured.energy, measured.mask);
-    kept = kept.or(in_memory);
     let exposure = movie_exposure(&measured.unmasked, &measured.all, settings.spec().exposure_stops);
     let measure_seconds = started.elapsed().as_secs_f64();
     // Where finalisation's time goes (LUX_LOG=lux_coordinator=debug), per
@@ -239,17 +244,20 @@ pub fn finalize_from(
     let mut seconds = vec![0.0; writers.len()];
     for shard in 0..shards {
         let (first, count) = store.shard_range(shard);
-        let planes = match kept.take() {
-            Some(planes) => planes,
-            None => load_shard(store, &frame, shard, count as usize)?,
+        let loaded = match (memory_shard(first, count), kept.take()) {
+            (Some(_), _) => None,
+            (None, Some(planes)) => Some(planes),
+            (None, None) => Some(load_shard(store, &frame, shard, count as usize)?),
         };
-        let shard = Shard { first_bin: first, planes: &planes, exposure: exposure.exposure };
+        let planes = loaded.as_deref().or(memory_shard(first, count)).unwrap_or_default();
+        let shard = Shard { first_bin: first, planes, exposure: exposure.exposure };
         for (writer, seconds) in writers.iter_mut().zip(&mut seconds) {
             let started = std::time::Instant::now();
             writer.shard(&frame, &shard)?;
             *seconds += started.elapsed().as_secs_f64();
         }
     }
+    drop(in_memory);
     let mut report = FinalReport {
         exposure: exposure.exposure,
         auto_exposure: exposure.auto,

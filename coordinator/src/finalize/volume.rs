@@ -1,4 +1,4 @@
-//! The whole volume of a one-shard job, kept in memory by `lux render` as it merges, so finalisation need not read the store back, and written to the store only at checkpoints.
+//! The whole volume of a job, kept in memory by `lux render` as it merges when it fits, so finalisation need not read the store back, and written to the store only at checkpoints.
 //!
 //! The store is what a killed render resumes from. Each traced histogram
 //! is rounded as the store would merge it and added here, in plan order;
@@ -43,11 +43,12 @@ pub struct MergedVolume {
 impl MergedVolume {
     /// An empty volume for `store`'s job, when it can hold all of it: no
     /// unit merged yet (a resumed render's earlier units are only in the
-    /// store) and one shard (so it is no larger than the one shard
-    /// finalisation holds anyway).
-    pub fn for_job(store: &JobStore) -> Option<MergedVolume> {
+    /// store), and either one shard (no larger than the one shard
+    /// finalisation holds anyway) or at most `budget_bytes` of sums
+    /// ([`MergedVolume::bytes_for`]).
+    pub fn for_job(store: &JobStore, budget_bytes: u64) -> Option<MergedVolume> {
         let settings = &store.job.settings;
-        if store.progress().0 != 0 || store.shard_count() != 1 {
+        if store.progress().0 != 0 || (store.shard_count() != 1 && MergedVolume::bytes_for(store) > budget_bytes) {
             return None;
         }
         let (width, height, bins) = (settings.width() as usize, settings.height() as usize, settings.bins().count());
@@ -63,6 +64,13 @@ impl MergedVolume {
             tiles: store.units()[..store.job.tile_count() as usize].iter().map(|u| u.tile).collect(),
             touched: vec![false; width * height],
         })
+    }
+
+    /// The memory a volume of `store`'s job takes: every pixel and bin's
+    /// RGB sums in f64.
+    pub fn bytes_for(store: &JobStore) -> u64 {
+        let settings = &store.job.settings;
+        settings.width() as u64 * settings.height() as u64 * settings.bins().count() as u64 * 24
     }
 
     /// Adds unit `unit`'s histogram, rounded as the store merges it
@@ -130,7 +138,7 @@ impl MergedVolume {
     /// `load_shard` makes them) and its dropped contributions, if it holds
     /// every unit of `store`'s job.
     pub(super) fn into_planes(self, store: &JobStore) -> Option<VolumePlanes> {
-        if self.job != store.job.id || !self.holds_all() || store.shard_count() != 1 {
+        if self.job != store.job.id || !self.holds_all() {
             return None;
         }
         let inv_spp = 1.0 / store.job.settings.spp() as f64;

@@ -446,39 +446,63 @@ impl JobStore {
         Ok(unit)
     }
 
-    /// Replaces tile `tile`'s accumulator with `sums` (a tile histogram's
-    /// layout) over the sorted `units`, whose dropped contributions number
-    /// `dropped`, and counts those units as merged: how `lux render` writes
-    /// the volume it merged in memory (`finalize::MergedVolume::checkpoint`).
-    /// Only for a job of one shard, and the file may only grow: one listing a
-    /// unit that `units` lacks is refused, as that unit would be lost.
+    /// Replaces tile `tile`'s accumulators (one per shard) with `sums` (a
+    /// tile histogram's layout, every bin) over the sorted `units`, whose
+    /// dropped contributions number `dropped`, and counts those units as
+    /// merged: how `lux render` writes the volume it merged in memory
+    /// (`finalize::MergedVolume::checkpoint`). Each shard's file may only
+    /// grow: one listing a unit that `units` lacks is refused before any
+    /// file is written, as that unit would be lost. A crash between two
+    /// shards' files leaves the new units in some shards only, so they are
+    /// not counted as merged when the store is opened again, as after a
+    /// crash in [`JobStore::merge_traced`].
     pub fn replace_tile(&self, tile: usize, units: Vec<u32>, dropped: u64, sums: Vec<f64>) -> Result<(), StoreError> {
         let refuse = |reason: String| Err(StoreError::Checkpoint { tile, reason });
-        if self.shard_count() != 1 || tile >= self.job.tile_count() as usize {
-            return refuse(format!("the job has {} shards and {} tiles", self.shard_count(), self.job.tile_count()));
+        if tile >= self.job.tile_count() as usize {
+            return refuse(format!("the job has {} tiles", self.job.tile_count()));
         }
-        let header = AccumulatorHeader { units, dropped, ..self.empty_header(0, tile) };
-        if sums.len() != header.tile.pixel_count() * header.bin_count as usize * 3 {
-            return refuse(format!("{} sums for a {:?} × {} bins tile", sums.len(), header.tile, header.bin_count));
+        let (rect, bins) = (self.units[tile].tile, self.job.settings.bins().count() as usize);
+        if sums.len() != rect.pixel_count() * bins * 3 {
+            return refuse(format!("{} sums for a {rect:?} × {bins} bins tile", sums.len()));
         }
         let tiles = self.job.tile_count() as usize;
-        if let Some(u) = header.units.iter().find(|&&u| u as usize >= self.units.len() || u as usize % tiles != tile) {
+        if let Some(u) = units.iter().find(|&&u| u as usize >= self.units.len() || u as usize % tiles != tile) {
             return refuse(format!("unit {u} is not one of this tile's"));
         }
-        if !header.units.is_sorted_by(|a, b| a < b) {
+        if !units.is_sorted_by(|a, b| a < b) {
             return refuse("the units are not listed once each, ascending".into());
         }
         let _guard = self.tile_locks[tile].lock().expect("lock");
         if self.deleted.load(std::sync::atomic::Ordering::SeqCst) {
             return Err(StoreError::UnknownJob(self.job.id.clone()));
         }
-        if let Some(stored) = self.stored_header(0, tile)?
-            && let Some(u) = stored.units.iter().find(|u| header.units.binary_search(u).is_err())
-        {
-            return refuse(format!("the stored accumulator holds unit {u}, which the new sums lack"));
+        let shards = self.shard_count();
+        for shard in 0..shards {
+            if let Some(stored) = self.stored_header(shard, tile)?
+                && let Some(u) = stored.units.iter().find(|u| units.binary_search(u).is_err())
+            {
+                return refuse(format!("the stored accumulator holds unit {u}, which the new sums lack"));
+            }
         }
-        let units = header.units.clone();
-        replace_file(&self.accumulator_path(0, tile), &Accumulator { header, sums }.encode())?;
+        let mut whole = Some(sums);
+        for shard in 0..shards {
+            let (first, count) = self.shard_range(shard);
+            // As merging does: the dropped count on the first shard only.
+            let header = AccumulatorHeader {
+                units: units.clone(),
+                dropped: if first == 0 { dropped } else { 0 },
+                ..self.empty_header(shard, tile)
+            };
+            let sums = match shards {
+                1 => whole.take().unwrap_or_default(),
+                _ => {
+                    let (from, to) = (first as usize * 3, (first + count) as usize * 3);
+                    let all = whole.as_deref().unwrap_or_default();
+                    all.chunks_exact(bins * 3).flat_map(|px| &px[from..to]).copied().collect()
+                }
+            };
+            replace_file(&self.accumulator_path(shard, tile), &Accumulator { header, sums }.encode())?;
+        }
         let mut done = self.done.lock().expect("lock");
         for u in units {
             done.set(u as usize);

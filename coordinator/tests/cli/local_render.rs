@@ -350,6 +350,51 @@ fn outputs_are_the_same_measured_while_tracing() {
     assert!(r_read.energy_curve.iter().any(|&e| e > 0.0), "the movie is black");
 }
 
+/// A fresh `lux render` whose volume of several shards fits its memory
+/// budget merges it in memory and finalises from there, reading nothing
+/// back from the store. Its outputs must be those finalised from the store,
+/// byte for byte (the same rounded values added in the same order), and a
+/// budget one byte short must not keep it.
+#[test]
+fn outputs_from_a_volume_of_several_shards_in_memory_equal_the_stores() {
+    use lux_coordinator::finalize::{ExrPrecision, KeptWhileTracing, MergedVolume, MovieEncoder, finalize_from};
+    let (memory, read) = (job_of_whole_tiles("several-memory"), job_of_whole_tiles("several-read"));
+    let bytes = MergedVolume::bytes_for(&memory);
+    assert_eq!(bytes, 16 * 8 * 12 * 24);
+    assert!(MergedVolume::for_job(&memory, bytes - 1).is_none(), "kept a volume over its budget");
+    let mut volume = MergedVolume::for_job(&memory, bytes).expect("a fresh job within its budget");
+    for unit in memory.units().to_vec() {
+        let mut hist = lux_common::render::render_unit(&memory.job.scene, &memory.job.settings, &unit).expect("render");
+        read.merge_traced(unit.index, &mut hist.clone()).expect("merge");
+        memory.round_traced(unit.index, &mut hist).expect("round");
+        volume.add(unit.index, &hist);
+    }
+    assert_eq!(memory.progress().0, 0, "the volume in memory wrote the store");
+    let outputs = |job: &lux_coordinator::store::JobStore, volume: Option<MergedVolume>| {
+        let out = job.dir().join("out");
+        let kept = KeptWhileTracing { volume, measure: None };
+        let report = finalize_from(job, kept, &out, ExrPrecision::Float, MovieEncoder::H264).expect("finalize");
+        let names = lux_coordinator::store::list_regular_files(&out);
+        let bytes: Vec<_> = names.iter().map(|f| std::fs::read(out.join(f)).expect("read")).collect();
+        (report, names, bytes)
+    };
+    let (r_memory, names, bytes_memory) = outputs(&memory, Some(volume));
+    let (r_read, names_read, bytes_read) = outputs(&read, None);
+    assert_eq!((r_memory.store_reads, r_read.store_reads), (0, 2));
+    assert_eq!(names.len(), 27, "{names:?}");
+    assert_eq!(names, names_read);
+    for ((name, a), b) in names.iter().zip(&bytes_memory).zip(&bytes_read) {
+        assert!(a == b, "{name} differs between the volume in memory and the store");
+    }
+    assert_eq!(r_memory.exposure.to_bits(), r_read.exposure.to_bits());
+    assert_eq!(
+        r_memory.energy_curve.iter().map(|e| e.to_bits()).collect::<Vec<_>>(),
+        r_read.energy_curve.iter().map(|e| e.to_bits()).collect::<Vec<_>>()
+    );
+    assert_eq!(r_memory.dropped_contributions, r_read.dropped_contributions);
+    assert!(r_read.energy_curve.iter().any(|&e| e > 0.0), "the movie is black");
+}
+
 /// `lux render` merges traced histograms without the chunk round trip; the
 /// store must still hold exactly what uploading each unit's chunk makes
 /// (the same f32-rounded sums, unit lists and dropped counts), or the local
@@ -389,55 +434,66 @@ fn a_traced_unit_merges_to_what_its_chunk_would() {
     assert!(nonzero > 0, "the comparison saw only zeros");
 }
 
-/// A one-shard volume merged in memory (`lux render`) is written to the
-/// store at checkpoints; the store must then hold what merging each unit
-/// into it would have made (the same sums to the bit, unit lists, dropped
-/// counts and file bytes), whether the checkpoints come after every unit,
-/// midway, or only at the end.
+/// A volume merged in memory (`lux render`) is written to the store at
+/// checkpoints; the store must then hold what merging each unit into it
+/// would have made (the same sums to the bit, unit lists, dropped counts and
+/// file bytes, in every shard), whether the checkpoints come after every
+/// unit, midway, or only at the end, for a volume of one shard or three.
 #[test]
 fn a_checkpoint_writes_what_merging_each_unit_would() {
     use lux_coordinator::finalize::MergedVolume;
-    let each = job_in_shards("checkpoint-each", 12);
-    let units = each.units().to_vec();
-    assert_eq!((each.shard_count(), units.len(), each.job.tile_count()), (1, 4, 2));
-    let mut hists: Vec<_> = units
-        .iter()
-        .map(|u| lux_common::render::render_unit(&each.job.scene, &each.job.settings, u).expect("render"))
-        .collect();
-    hists[1].dropped = 3; // must reach tile 1's header
-    for (unit, hist) in units.iter().zip(&hists) {
-        each.merge_traced(unit.index, &mut hist.clone()).expect("merge");
-    }
-    let acc_file = |job: &lux_coordinator::store::JobStore, tile: usize| {
-        std::fs::read(job.dir().join("acc").join("s00000").join(format!("t{tile:06}.acc"))).expect("accumulator")
-    };
-    for (case, checkpoints) in [&[0, 1, 2, 3][..], &[1, 3], &[3]].into_iter().enumerate() {
-        let job = job_in_shards(&format!("checkpoint-{case}"), 12);
-        let mut volume = MergedVolume::for_job(&job).expect("a fresh one-shard job keeps its volume");
-        for (i, (unit, hist)) in units.iter().zip(&hists).enumerate() {
-            let mut hist = hist.clone();
-            job.round_traced(unit.index, &mut hist).expect("round");
-            volume.add(unit.index, &hist);
-            if checkpoints.contains(&i) {
-                volume.checkpoint(&job).expect("checkpoint");
-                assert_eq!(job.progress().0, i + 1, "case {case}: a checkpoint after unit {i}");
-            } else if i == 0 {
-                assert_eq!(job.progress().0, 0, "case {case}: written before a checkpoint");
+    for shard_bins in [12, 5] {
+        let each = job_in_shards(&format!("checkpoint-each-{shard_bins}"), shard_bins);
+        let units = each.units().to_vec();
+        let shards = each.shard_count();
+        assert_eq!((shards, units.len(), each.job.tile_count()), (12usize.div_ceil(shard_bins as usize), 4, 2));
+        let mut hists: Vec<_> = units
+            .iter()
+            .map(|u| lux_common::render::render_unit(&each.job.scene, &each.job.settings, u).expect("render"))
+            .collect();
+        hists[1].dropped = 3; // must reach tile 1's header
+        for (unit, hist) in units.iter().zip(&hists) {
+            each.merge_traced(unit.index, &mut hist.clone()).expect("merge");
+        }
+        let acc_file = |job: &lux_coordinator::store::JobStore, shard: usize, tile: usize| {
+            let path = job.dir().join("acc").join(format!("s{shard:05}")).join(format!("t{tile:06}.acc"));
+            std::fs::read(path).expect("accumulator")
+        };
+        for (case, checkpoints) in [&[0, 1, 2, 3][..], &[1, 3], &[3]].into_iter().enumerate() {
+            let job = job_in_shards(&format!("checkpoint-{shard_bins}-{case}"), shard_bins);
+            let case = format!("{shards} shards, case {case}");
+            let mut volume = MergedVolume::for_job(&job, MergedVolume::bytes_for(&job)).expect("a fresh job that fits");
+            for (i, (unit, hist)) in units.iter().zip(&hists).enumerate() {
+                let mut hist = hist.clone();
+                job.round_traced(unit.index, &mut hist).expect("round");
+                volume.add(unit.index, &hist);
+                if checkpoints.contains(&i) {
+                    volume.checkpoint(&job).expect("checkpoint");
+                    assert_eq!(job.progress().0, i + 1, "{case}: a checkpoint after unit {i}");
+                } else if i == 0 {
+                    assert_eq!(job.progress().0, 0, "{case}: written before a checkpoint");
+                }
             }
+            assert!(job.is_complete());
+            assert_eq!(volume.checkpoint(&job).expect("nothing new"), 0, "an unchanged tile was written again");
+            let mut nonzero = 0;
+            for (shard, tile) in (0..shards).flat_map(|s| (0..2).map(move |t| (s, t))) {
+                let a = each.read_accumulator(shard, tile).expect("read").expect("merged accumulator");
+                let b = job.read_accumulator(shard, tile).expect("read").expect("checkpointed accumulator");
+                assert_eq!(a.header, b.header, "{case}: shard {shard} tile {tile}");
+                assert!(
+                    a.sums.iter().zip(&b.sums).all(|(x, y)| x.to_bits() == y.to_bits()),
+                    "{case}: shard {shard} tile {tile}"
+                );
+                assert!(
+                    acc_file(&each, shard, tile) == acc_file(&job, shard, tile),
+                    "{case}: shard {shard} tile {tile}"
+                );
+                nonzero += a.sums.iter().filter(|v| **v != 0.0).count();
+            }
+            assert!(nonzero > 0, "the comparison saw only zeros");
+            assert_eq!(job.dropped().expect("dropped"), 3);
         }
-        assert!(job.is_complete());
-        assert_eq!(volume.checkpoint(&job).expect("nothing new"), 0, "an unchanged tile was written again");
-        let mut nonzero = 0;
-        for tile in 0..2 {
-            let a = each.read_accumulator(0, tile).expect("read").expect("merged accumulator");
-            let b = job.read_accumulator(0, tile).expect("read").expect("checkpointed accumulator");
-            assert_eq!(a.header, b.header, "case {case} tile {tile}");
-            assert!(a.sums.iter().zip(&b.sums).all(|(x, y)| x.to_bits() == y.to_bits()), "case {case} tile {tile}");
-            assert!(acc_file(&each, tile) == acc_file(&job, tile), "case {case} tile {tile}: the files differ");
-            nonzero += a.sums.iter().filter(|v| **v != 0.0).count();
-        }
-        assert!(nonzero > 0, "the comparison saw only zeros");
-        assert_eq!(job.dropped().expect("dropped"), 3);
     }
 }
 
@@ -448,7 +504,7 @@ fn a_checkpoint_writes_what_merging_each_unit_would() {
 fn a_checkpoint_that_would_lose_a_stored_unit_is_refused_and_changes_nothing() {
     use lux_coordinator::finalize::MergedVolume;
     let job = job_in_shards("checkpoint-guard", 12);
-    let mut volume = MergedVolume::for_job(&job).expect("a fresh one-shard job keeps its volume");
+    let mut volume = MergedVolume::for_job(&job, 0).expect("a fresh one-shard job keeps its volume");
     let render =
         |u: usize| lux_common::render::render_unit(&job.job.scene, &job.job.settings, &job.units()[u]).expect("render");
     // Unit 2 (tile 0's second batch) merged into the store behind the volume's back.
