@@ -23,10 +23,10 @@ pub const DEFAULT_CHECKPOINT_SECONDS: u64 = 60;
 
 /// The largest volume of several time-bin shards that `lux render` merges
 /// in memory (`--volume-memory-mib`; W × H × bins × 24 bytes of f64 RGB
-/// sums), and it must also be at most half the memory available to the
-/// process when the render starts (the machine's, or its container's). A one-shard volume (at most the
-/// 256 MiB finalisation holds anyway) always is. The toy's workload,
-/// 640 × 480 × 200 bins, is 1.47 GB.
+/// sums); it must also be at most half the memory available to the process
+/// when the render starts (the machine's, or its container's). A one-shard
+/// volume (at most the 256 MiB finalisation holds anyway) always is. The
+/// toy's workload, 640 × 480 × 200 bins, is 1.47 GB.
 pub const DEFAULT_VOLUME_MEMORY_MIB: u64 = 4096;
 
 #[derive(Debug, Clone)]
