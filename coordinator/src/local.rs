@@ -178,7 +178,7 @@ pub fn render_local(
                     None => {
                         coordinator.merge_traced(&job.job.id, unit.index, &mut hist)?;
                         if let Some(m) = &mut measure {
-                            m.add_traced(&unit, &hist, job.job.settings.spp());
+                            m.add_traced(&unit, &hist);
                         }
                     }
                 }

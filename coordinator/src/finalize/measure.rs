@@ -18,6 +18,8 @@ use rayon::prelude::*;
 pub struct VolumeMeasure {
     job: String,
     bins: usize,
+    /// Samples per pixel: a unit of fewer is not a whole tile's sums.
+    spp: u64,
     tiles: Vec<TileRect>,
     mask: EmitterMask,
     /// Luminance summed over a tile's pixels: `tile_energy[tile * bins + bin]`.
@@ -47,6 +49,7 @@ impl VolumeMeasure {
         VolumeMeasure {
             job: store.job.id.clone(),
             bins,
+            spp: settings.spp(),
             tile_energy: vec![0.0; tiles.len() * bins],
             measured: vec![false; tiles.len()],
             tiles,
@@ -67,17 +70,17 @@ impl VolumeMeasure {
 
     /// Measures unit `unit`'s histogram `hist` as merged (rounded as the
     /// store adds it), if it is a whole tile not measured yet.
-    pub fn add_traced(&mut self, unit: &Unit, hist: &TileHistogram, spp: u64) {
+    pub fn add_traced(&mut self, unit: &Unit, hist: &TileHistogram) {
         let tile = unit.index as usize;
         if tile >= self.tiles.len()
             || self.measured[tile]
-            || unit.samples.count != spp
+            || unit.samples.count != self.spp
             || hist.rect() != self.tiles[tile]
             || hist.bins() as usize != self.bins
         {
             return;
         }
-        let inv_spp = 1.0 / spp as f64;
+        let inv_spp = 1.0 / self.spp as f64;
         let (rect, stride, bins) = (self.tiles[tile], hist.pixel_stride(), self.bins);
         let energy = &mut self.tile_energy[tile * bins..][..bins];
         for (i, px) in hist.data().chunks_exact(stride).enumerate() {

@@ -247,13 +247,30 @@ fn job_in_shards(name: &str, shard_bins: u64) -> lux_coordinator::store::JobStor
     store.create_job(&spec).expect("job")
 }
 
+/// What finalising `job` from `kept` wrote into `job.dir()/name`: the
+/// report, the output files' names, and their bytes.
+fn finalised_outputs(
+    job: &lux_coordinator::store::JobStore,
+    kept: lux_coordinator::finalize::KeptWhileTracing,
+    name: &str,
+    precision: lux_coordinator::finalize::ExrPrecision,
+) -> (lux_coordinator::finalize::FinalReport, Vec<String>, Vec<Vec<u8>>) {
+    let out = job.dir().join(name);
+    let movie = lux_coordinator::finalize::MovieEncoder::H264;
+    let report = lux_coordinator::finalize::finalize_from(job, kept, &out, precision, movie).expect("finalize");
+    assert!(report.video.is_some(), "{:?}", report.movie_error);
+    let names = lux_coordinator::store::list_regular_files(&out);
+    let bytes = names.iter().map(|f| std::fs::read(out.join(f)).expect("read")).collect();
+    (report, names, bytes)
+}
+
 /// Finalisation measures every shard before writing any (the frames are
 /// tone-mapped from memory with the movie's exposure): a volume read in
 /// three shards, twice, must give the outputs of one read once, byte for
 /// byte, movie included, at either EXR precision.
 #[test]
 fn outputs_do_not_depend_on_the_shards() {
-    use lux_coordinator::finalize::{ExrPrecision, MovieEncoder, finalize};
+    use lux_coordinator::finalize::ExrPrecision;
     let (one, three) = (job_in_shards("shards-one", 12), merge_job("shards-three"));
     assert_eq!(one.shard_count(), 1);
     for unit in one.units().to_vec() {
@@ -262,14 +279,7 @@ fn outputs_do_not_depend_on_the_shards() {
         three.merge_traced(unit.index, &mut hist).expect("merge");
     }
     for precision in [ExrPrecision::Float, ExrPrecision::Half] {
-        let outputs = |job: &lux_coordinator::store::JobStore| {
-            let out = job.dir().join(format!("out-{precision:?}"));
-            let report = finalize(job, &out, precision, MovieEncoder::H264).expect("finalize");
-            assert!(report.video.is_some(), "{:?}", report.movie_error);
-            let names = lux_coordinator::store::list_regular_files(&out);
-            let bytes: Vec<_> = names.iter().map(|f| std::fs::read(out.join(f)).expect("read")).collect();
-            (report, names, bytes)
-        };
+        let outputs = |job| finalised_outputs(job, Default::default(), &format!("out-{precision:?}"), precision);
         let ((r1, names1, bytes1), (r3, names3, bytes3)) = (outputs(&one), outputs(&three));
         // 12 EXRs and 12 frames, steady.exr, steady.png, video.mp4.
         assert_eq!(names1.len(), 27, "{names1:?}");
@@ -303,7 +313,7 @@ fn job_of_whole_tiles(name: &str) -> lux_coordinator::store::JobStore {
 /// a measurement that misses a tile must not be used.
 #[test]
 fn outputs_are_the_same_measured_while_tracing() {
-    use lux_coordinator::finalize::{ExrPrecision, KeptWhileTracing, MovieEncoder, VolumeMeasure, finalize_from};
+    use lux_coordinator::finalize::{ExrPrecision, KeptWhileTracing, VolumeMeasure};
     let (traced, read, partial) = (
         job_of_whole_tiles("measured-tracing"),
         job_of_whole_tiles("measured-read"),
@@ -316,20 +326,14 @@ fn outputs_are_the_same_measured_while_tracing() {
         read.merge_traced(unit.index, &mut hist.clone()).expect("merge");
         partial.merge_traced(unit.index, &mut hist.clone()).expect("merge");
         traced.merge_traced(unit.index, &mut hist).expect("merge");
-        measure.add_traced(&unit, &hist, traced.job.settings.spp());
+        measure.add_traced(&unit, &hist);
         if unit.index == 0 {
-            missing_one.add_traced(&unit, &hist, traced.job.settings.spp());
+            missing_one.add_traced(&unit, &hist);
         }
     }
     assert!(VolumeMeasure::while_tracing(&traced).is_none(), "offered to measure a job with merged units");
-    let outputs = |job: &lux_coordinator::store::JobStore, measure: Option<VolumeMeasure>| {
-        let out = job.dir().join("out");
-        let kept = KeptWhileTracing { volume: None, measure };
-        let report = finalize_from(job, kept, &out, ExrPrecision::Float, MovieEncoder::H264).expect("finalize");
-        let names = lux_coordinator::store::list_regular_files(&out);
-        let bytes: Vec<_> = names.iter().map(|f| std::fs::read(out.join(f)).expect("read")).collect();
-        (report, names, bytes)
-    };
+    let outputs =
+        |job, measure| finalised_outputs(job, KeptWhileTracing { volume: None, measure }, "out", ExrPrecision::Float);
     let (r_traced, names, bytes_traced) = outputs(&traced, Some(measure));
     let (r_read, names_read, bytes_read) = outputs(&read, None);
     let (r_partial, _, bytes_partial) = outputs(&partial, Some(missing_one));
@@ -357,7 +361,7 @@ fn outputs_are_the_same_measured_while_tracing() {
 /// budget one byte short must not keep it.
 #[test]
 fn outputs_from_a_volume_of_several_shards_in_memory_equal_the_stores() {
-    use lux_coordinator::finalize::{ExrPrecision, KeptWhileTracing, MergedVolume, MovieEncoder, finalize_from};
+    use lux_coordinator::finalize::{ExrPrecision, KeptWhileTracing, MergedVolume};
     let (memory, read) = (job_of_whole_tiles("several-memory"), job_of_whole_tiles("several-read"));
     let bytes = MergedVolume::bytes_for(&memory);
     assert_eq!(bytes, 16 * 8 * 12 * 24);
@@ -370,14 +374,8 @@ fn outputs_from_a_volume_of_several_shards_in_memory_equal_the_stores() {
         volume.add(unit.index, &hist);
     }
     assert_eq!(memory.progress().0, 0, "the volume in memory wrote the store");
-    let outputs = |job: &lux_coordinator::store::JobStore, volume: Option<MergedVolume>| {
-        let out = job.dir().join("out");
-        let kept = KeptWhileTracing { volume, measure: None };
-        let report = finalize_from(job, kept, &out, ExrPrecision::Float, MovieEncoder::H264).expect("finalize");
-        let names = lux_coordinator::store::list_regular_files(&out);
-        let bytes: Vec<_> = names.iter().map(|f| std::fs::read(out.join(f)).expect("read")).collect();
-        (report, names, bytes)
-    };
+    let outputs =
+        |job, volume| finalised_outputs(job, KeptWhileTracing { volume, measure: None }, "out", ExrPrecision::Float);
     let (r_memory, names, bytes_memory) = outputs(&memory, Some(volume));
     let (r_read, names_read, bytes_read) = outputs(&read, None);
     assert_eq!((r_memory.store_reads, r_read.store_reads), (0, 2));
