@@ -1,11 +1,10 @@
 //! The per-bin linear EXR files (`exr/bin_NNNN.exr`).
 
-use super::{FinalReport, FinalizeError, Frame, OutputWriter, Shard, output_error};
+use super::{FinalReport, FinalizeError, Frame, OutputWriter, Shard};
 use crate::store::write_output;
-use exr::prelude::*;
+use exr::prelude::f16;
 use rayon::prelude::*;
 use serde::Serialize;
-use std::io::Cursor;
 use std::path::{Path, PathBuf};
 use std::result::Result;
 
@@ -60,40 +59,11 @@ impl OutputWriter for ExrBins {
 }
 
 /// Linear RGB EXR of a row-major f64 RGB plane, written whole or not at all
-/// (made durable with the other outputs, before `render.json`).
+/// (made durable with the other outputs, before `render.json`). RLE, not
+/// ZIP: on this project's volumes (mostly black bins, noisy lit ones) it
+/// was 4 % larger and 3-4 times cheaper to write (README, "Speed").
 pub fn write_exr(path: &Path, w: usize, h: usize, plane: &[f64], precision: ExrPrecision) -> Result<(), FinalizeError> {
-    // RLE, not ZIP: on this project's volumes (mostly black bins, noisy
-    // lit ones) it was 4 % larger and 3-4 times cheaper to write (README, "Speed").
-    let encoding =
-        Encoding { compression: Compression::RLE, blocks: Blocks::ScanLines, line_order: LineOrder::Increasing };
-    let at = |x: usize, y: usize, c: usize| plane[(y * w + x) * 3 + c];
-    let mut bytes = Cursor::new(Vec::new());
-    let result = match precision {
-        ExrPrecision::Float => Image::from_encoded_channels(
-            (w, h),
-            encoding,
-            SpecificChannels::rgb(|Vec2(x, y)| (at(x, y, 0) as f32, at(x, y, 1) as f32, at(x, y, 2) as f32)),
-        )
-        .write()
-        // The bins are already written in parallel; exr's own parallel
-        // writer would start a thread pool per file.
-        .non_parallel()
-        .to_buffered(&mut bytes),
-        ExrPrecision::Half => Image::from_encoded_channels(
-            (w, h),
-            encoding,
-            SpecificChannels::rgb(|Vec2(x, y)| {
-                (f16::from_f64(at(x, y, 0)), f16::from_f64(at(x, y, 1)), f16::from_f64(at(x, y, 2)))
-            }),
-        )
-        .write()
-        // The bins are already written in parallel; exr's own parallel
-        // writer would start a thread pool per file.
-        .non_parallel()
-        .to_buffered(&mut bytes),
-    };
-    result.map_err(|e| output_error(path, e))?;
-    write_output(path, bytes.get_ref())?;
+    write_output(path, &super::exr_file::rgb_file(w, h, plane, precision))?;
     Ok(())
 }
 
@@ -101,6 +71,7 @@ pub fn write_exr(path: &Path, w: usize, h: usize, plane: &[f64], precision: ExrP
 /// the frames with what the files hold).
 #[cfg(test)]
 pub fn read_exr(path: &Path) -> Result<Vec<f64>, FinalizeError> {
+    use exr::prelude::*;
     let image = read()
         .no_deep_data()
         .largest_resolution_level()
@@ -116,6 +87,6 @@ pub fn read_exr(path: &Path) -> Result<Vec<f64>, FinalizeError> {
         .first_valid_layer()
         .all_attributes()
         .from_file(path)
-        .map_err(|e| output_error(path, e))?;
+        .map_err(|e| super::output_error(path, e))?;
     Ok(image.layer_data.channel_data.pixels.1)
 }

@@ -10,6 +10,7 @@
 //! own file.
 
 mod exr_bins;
+mod exr_file;
 mod frames;
 mod h264;
 pub mod live;
