@@ -32,7 +32,7 @@ pub use record::write_render_record;
 pub use video::{MovieEncoder, find_ffmpeg};
 pub use volume::MergedVolume;
 
-use crate::store::{Accumulator, JobStore, StoreError};
+use crate::store::{Accumulator, JobStore, StoreError, sync_outputs};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -274,11 +274,21 @@ pub fn finalize_from(
         movie_error: None,
         video_command: String::new(),
     };
-    for (writer, seconds) in writers.iter_mut().zip(&mut seconds) {
-        let started = std::time::Instant::now();
-        writer.finish(&frame, &mut report)?;
-        *seconds += started.elapsed().as_secs_f64();
-    }
+    // The frames and bins are written: their disk writes start now, while
+    // the movie's last frames are encoded, so the sync before render.json
+    // (which still makes every output durable) finds less to write.
+    std::thread::scope(|scope| -> Result<(), FinalizeError> {
+        let early_sync = scope.spawn(|| sync_outputs(&frame.out));
+        for (writer, seconds) in writers.iter_mut().zip(&mut seconds) {
+            let started = std::time::Instant::now();
+            writer.finish(&frame, &mut report)?;
+            *seconds += started.elapsed().as_secs_f64();
+        }
+        if let Ok(Err(e)) = early_sync.join() {
+            tracing::debug!(error = %e, "the early sync of the outputs failed; the one before render.json reports it");
+        }
+        Ok(())
+    })?;
     tracing::debug!(
         job = %store.job.id,
         shards,
