@@ -38,3 +38,34 @@ impl OutputWriter for SteadyImage {
         write_png(&frame.out.join("steady.png"), w, h, &self.sum, report.steady_exposure)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The steady image is each value's sum over the bins in bin order, bit
+    /// for bit, across two shards (`scripts/load_volume.py` allows 1e-5;
+    /// this pins the order).
+    #[test]
+    fn the_steady_sum_is_each_pixels_sum_in_bin_order() {
+        let frame = Frame { width: 131, height: 47, bins: 7, out: std::env::temp_dir() };
+        let n = frame.plane_len();
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        // Values over many decades, so a different order of adds changes bits.
+        let volume: Vec<f64> = (0..n * 7)
+            .map(|_| {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                (state >> 11) as f64 / (1u64 << 53) as f64 * 10f64.powi((state % 17) as i32 - 8)
+            })
+            .collect();
+        let mut steady = SteadyImage::new(&frame);
+        for (first_bin, planes) in [(0, &volume[..4 * n]), (4, &volume[4 * n..])] {
+            steady.shard(&frame, &Shard { first_bin, planes, exposure: 1.0 }).expect("sum");
+        }
+        let expected: Vec<u64> = (0..n).map(|i| (0..7).fold(0.0f64, |s, b| s + volume[b * n + i]).to_bits()).collect();
+        let got: Vec<u64> = steady.sum.iter().map(|v| v.to_bits()).collect();
+        assert_eq!(got, expected);
+    }
+}
