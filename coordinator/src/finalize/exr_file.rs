@@ -19,8 +19,6 @@ use exr::prelude::f16;
 
 /// `imf::Compression::RLE_COMPRESSION`.
 const RLE: u8 = 1;
-/// RLE blocks hold one scanline.
-const LINES_PER_BLOCK: usize = 1;
 /// OpenEXR's RLE runs: at least this many equal bytes make a run...
 const MIN_RUN: usize = 3;
 /// ...and a run or a literal holds at most this many (its count byte is signed).
@@ -38,9 +36,9 @@ pub fn rgb_file(width: usize, height: usize, plane: &[f64], precision: ExrPrecis
     out.extend_from_slice(&20_000_630_i32.to_le_bytes());
     out.extend_from_slice(&[2, 0, 0, 0]); // version 2, single-part scanline image
     write_header(&mut out, width, height, precision);
+    // The offset table: one u64 per block, and an RLE block is one scanline.
     let table = out.len();
-    let blocks = height.div_ceil(LINES_PER_BLOCK);
-    out.resize(table + 8 * blocks, 0);
+    out.resize(table + 8 * height, 0);
 
     let mut line = vec![0u8; line_bytes];
     let mut reordered = Vec::with_capacity(line_bytes);
@@ -212,6 +210,7 @@ fn word_at(bytes: &[u8], at: usize) -> u64 {
 mod tests {
     use super::*;
     use crate::finalize::exr_bins::read_exr;
+    use crate::finalize::test_planes::{radiances, xorshift};
 
     /// OpenEXR's RLE decoding and reordering, from the file layout's description.
     fn rle_decompress(packed: &[u8], n: usize) -> Vec<u8> {
@@ -235,15 +234,34 @@ mod tests {
         (0..n).map(|k| if k % 2 == 0 { bytes[k / 2] } else { bytes[half + k / 2] }).collect()
     }
 
-    fn xorshift(state: &mut u64) -> u64 {
-        *state ^= *state << 13;
-        *state ^= *state >> 7;
-        *state ^= *state << 17;
-        *state
+    /// OpenEXR's run coding of already reordered and predicted bytes, one
+    /// byte at a time, as its file layout describes it: what [`run_end`] and
+    /// [`literal_end`] do eight bytes at a time.
+    fn rle_runs_bytewise(bytes: &[u8]) -> Vec<u8> {
+        let (n, mut packed, mut start) = (bytes.len(), Vec::new(), 0);
+        while start < n {
+            let mut end = start + 1;
+            while end < n && bytes[end] == bytes[start] && end - start < MAX_RUN + 1 {
+                end += 1;
+            }
+            if end - start >= MIN_RUN {
+                packed.extend_from_slice(&[(end - start - 1) as u8, bytes[start]]);
+            } else {
+                let triple = |i: usize| i + 2 < n && bytes[i] == bytes[i + 1] && bytes[i + 1] == bytes[i + 2];
+                while end < n && !triple(end) && end - start < MAX_RUN {
+                    end += 1;
+                }
+                packed.push((-((end - start) as i32)) as i8 as u8);
+                packed.extend_from_slice(&bytes[start..end]);
+            }
+            start = end;
+        }
+        packed
     }
 
     /// Runs at every length around the count byte's limits, literals
-    /// between them, and odd lengths, each decoded back to its bytes.
+    /// between them, and odd lengths, each decoded back to its bytes and
+    /// coded as a byte-at-a-time scan codes them.
     #[test]
     fn rle_decodes_to_its_bytes_at_every_run_length() {
         let (mut reordered, mut packed) = (Vec::new(), Vec::new());
@@ -280,6 +298,8 @@ mod tests {
         for raw in &cases {
             rle_compress(raw, &mut reordered, &mut packed);
             assert_eq!(rle_decompress(&packed, raw.len()), *raw, "{} bytes", raw.len());
+            // The word-at-a-time scans find the runs a byte-at-a-time scan finds.
+            assert_eq!(packed, rle_runs_bytewise(&reordered), "{} bytes: not the bytewise runs", raw.len());
             shrank += usize::from(packed.len() < raw.len());
         }
         assert!(shrank > cases.len() / 2, "the runs compressed ({shrank} of {})", cases.len());
@@ -292,11 +312,6 @@ mod tests {
     fn files_read_back_as_the_plane() {
         let dir = std::env::temp_dir().join(format!("lux-exr-file-test-{}", std::process::id()));
         std::fs::create_dir_all(&dir).expect("temp dir");
-        let mut state = 0x9E37_79B9_7F4A_7C15u64;
-        let mut noise = |black: f64| {
-            let u = (xorshift(&mut state) >> 11) as f64 / (1u64 << 53) as f64;
-            if u < black { 0.0 } else { 10f64.powf(12.0 * u - 8.0) }
-        };
         for (w, h) in [(1, 1), (3, 2), (32, 16), (161, 7)] {
             let n = w * h * 3;
             let planes = [
@@ -304,8 +319,8 @@ mod tests {
                 // Negative zeros are not black lines: their sign bits are stored.
                 (0..n).map(|i| if i % 7 == 0 { -0.0 } else { 0.0 }).collect(),
                 (0..n).map(|i| [0.25, 1.5, 3.0e-3][i % 3]).collect::<Vec<_>>(),
-                (0..n).map(|_| noise(0.0)).collect(),
-                (0..n).map(|_| noise(0.8)).collect(),
+                radiances(n, 0.0, 0x9E37_79B9_7F4A_7C15 ^ n as u64),
+                radiances(n, 0.8, 0x2545_F491_4F6C_DD1D ^ n as u64),
             ];
             for (p, plane) in planes.iter().enumerate() {
                 for precision in [ExrPrecision::Float, ExrPrecision::Half] {

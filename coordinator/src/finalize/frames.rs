@@ -61,19 +61,9 @@ mod tests {
     use super::*;
     use crate::finalize::exr_bins::{read_exr, write_exr};
 
-    /// A 32 × 16 plane of fixed pseudo-random radiances over 12 decades, a
-    /// fifth of them black, like a transient bin.
+    /// A 32 × 16 plane of radiances over 12 decades, a fifth of them black.
     fn plane() -> Vec<f64> {
-        let mut state = 0x9E37_79B9_7F4A_7C15u64;
-        (0..32 * 16 * 3)
-            .map(|_| {
-                state ^= state << 13;
-                state ^= state >> 7;
-                state ^= state << 17;
-                let u = (state >> 11) as f64 / (1u64 << 53) as f64;
-                if u < 0.2 { 0.0 } else { 10f64.powf(12.0 * u - 8.0) }
-            })
-            .collect()
+        crate::finalize::test_planes::radiances(32 * 16 * 3, 0.2, 0x9E37_79B9_7F4A_7C15)
     }
 
     /// The frames are tone-mapped from memory; they must be, byte for byte,

@@ -19,6 +19,8 @@ mod png;
 mod preview;
 mod record;
 mod steady;
+#[cfg(test)]
+mod test_planes;
 mod tone_table;
 pub mod tonemap;
 mod video;

@@ -50,16 +50,8 @@ mod tests {
     fn the_steady_sum_is_each_pixels_sum_in_bin_order() {
         let frame = Frame { width: 131, height: 47, bins: 7, out: std::env::temp_dir() };
         let n = frame.plane_len();
-        let mut state = 0x2545_f491_4f6c_dd1du64;
-        // Values over many decades, so a different order of adds changes bits.
-        let volume: Vec<f64> = (0..n * 7)
-            .map(|_| {
-                state ^= state << 13;
-                state ^= state >> 7;
-                state ^= state << 17;
-                (state >> 11) as f64 / (1u64 << 53) as f64 * 10f64.powi((state % 17) as i32 - 8)
-            })
-            .collect();
+        // Values over twelve decades, so adding them in another order changes bits.
+        let volume = crate::finalize::test_planes::radiances(n * 7, 0.0, 0x2545_f491_4f6c_dd1d);
         let mut steady = SteadyImage::new(&frame);
         for (first_bin, planes) in [(0, &volume[..4 * n]), (4, &volume[4 * n..])] {
             steady.shard(&frame, &Shard { first_bin, planes, exposure: 1.0 }).expect("sum");
