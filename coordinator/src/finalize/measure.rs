@@ -157,14 +157,18 @@ fn measure_plane(plane: &[f64], width: usize, tiles: &[TileRect], mask: &Emitter
         all: LuminanceHistogram::default(),
     };
     for (rect, e) in tiles.iter().zip(&mut m.tile_energy) {
-        for y in rect.y0..rect.y0 + rect.height {
-            for x in rect.x0..rect.x0 + rect.width {
-                let px = &plane[(y as usize * width + x as usize) * 3..][..3];
+        let (x0, tile_width) = (rect.x0 as usize, rect.width as usize);
+        for y in rect.y0 as usize..(rect.y0 + rect.height) as usize {
+            // The tile's row of the plane and of the mask, as slices: no index
+            // arithmetic or bounds check per pixel.
+            let row = &plane[(y * width + x0) * 3..][..tile_width * 3];
+            let masked = &mask.pixels()[y * width + x0..][..tile_width];
+            for (px, &masked) in row.chunks_exact(3).zip(masked) {
                 let lum = pixel_luminance([px[0], px[1], px[2]]);
                 *e += lum;
                 let cell = cell_of(lum);
                 m.all.add_cell(cell);
-                if !mask.is_masked(x, y) {
+                if !masked {
                     m.unmasked.add_cell(cell);
                 }
             }
