@@ -18,6 +18,22 @@ pub enum ExrPrecision {
 }
 
 impl ExrPrecision {
+    /// Bytes of one stored value.
+    pub(super) fn value_bytes(self) -> usize {
+        match self {
+            ExrPrecision::Float => 4,
+            ExrPrecision::Half => 2,
+        }
+    }
+
+    /// The value's OpenEXR pixel type in a channel list (1 HALF, 2 FLOAT).
+    pub(super) fn pixel_type(self) -> i32 {
+        match self {
+            ExrPrecision::Half => 1,
+            ExrPrecision::Float => 2,
+        }
+    }
+
     /// `v` as its EXR file stores it, widened to f32: what a reader of the
     /// file sees, so the frames tone-mapped from memory equal frames
     /// tone-mapped from the files.

@@ -27,10 +27,7 @@ const MAX_RUN: usize = 127;
 /// The whole file of a `width` × `height` row-major RGB plane (`plane[(y·width + x)·3 + c]`).
 pub fn rgb_file(width: usize, height: usize, plane: &[f64], precision: ExrPrecision) -> Vec<u8> {
     assert!(width > 0 && height > 0 && plane.len() == width * height * 3, "an RGB plane of {width} × {height}");
-    let value_bytes = match precision {
-        ExrPrecision::Float => 4,
-        ExrPrecision::Half => 2,
-    };
+    let value_bytes = precision.value_bytes();
     let line_bytes = width * 3 * value_bytes;
     let mut out = Vec::with_capacity(512 + height * (16 + line_bytes / 2));
     out.extend_from_slice(&20_000_630_i32.to_le_bytes());
@@ -82,10 +79,7 @@ pub fn rgb_file(width: usize, height: usize, plane: &[f64], precision: ExrPrecis
 
 /// The header: the attributes every scanline file must have, then its end.
 fn write_header(out: &mut Vec<u8>, width: usize, height: usize, precision: ExrPrecision) {
-    let pixel_type: i32 = match precision {
-        ExrPrecision::Half => 1,
-        ExrPrecision::Float => 2,
-    };
+    let pixel_type = precision.pixel_type();
     let mut channels = Vec::new();
     for name in [b'B', b'G', b'R'] {
         channels.extend_from_slice(&[name, 0]);

@@ -14,10 +14,6 @@ use lux_common::histogram::TileHistogram;
 use lux_common::job::TileRect;
 use rayon::prelude::*;
 
-/// Bins [`MergedVolume::add`] moves together: a tile row's pixels at 8
-/// bins are 3 cache lines each, 12 KiB for a 64-pixel row.
-const BINS_AT_A_TIME: usize = 8;
-
 /// Sums of every pixel and bin of a job, laid out as finalisation's planes
 /// (`[bin][y][x][rgb]`).
 #[derive(Debug)]
@@ -87,30 +83,14 @@ impl MergedVolume {
         }
         self.dropped[unit as usize] = hist.dropped;
         let (t, stride, plane) = (hist.rect(), hist.pixel_stride(), self.width * self.height * 3);
-        let (tile_width, data) = (t.width as usize, hist.data());
-        let mut first = Vec::with_capacity(t.pixel_count());
-        for y in t.y0 as usize..(t.y0 + t.height) as usize {
-            let row = &mut self.touched[y * self.width + t.x0 as usize..][..tile_width];
-            first.extend(row.iter().map(|&touched| !touched));
-            row.fill(true);
-        }
-        // A transpose, from each pixel's bins to each bin's rows: a few bins
-        // at a time, so a row's pixels stay in cache from one bin to the
-        // next and each bin's row is written as one run (pixel by pixel
-        // over every bin touched a page of each plane per pixel).
-        for bins in (0..self.bins).step_by(BINS_AT_A_TIME) {
-            for ty in 0..t.height as usize {
-                let y = t.y0 as usize + ty;
-                let pixels = &data[ty * tile_width * stride..][..tile_width * stride];
-                let first = &first[ty * tile_width..][..tile_width];
-                for b in bins..(bins + BINS_AT_A_TIME).min(self.bins) {
-                    let dst = &mut self.sums[b * plane + (y * self.width + t.x0 as usize) * 3..][..tile_width * 3];
-                    for ((dst, px), &first) in dst.chunks_exact_mut(3).zip(pixels.chunks_exact(stride)).zip(first) {
-                        for (s, v) in dst.iter_mut().zip(&px[b * 3..b * 3 + 3]) {
-                            // v + 0.0 is 0.0 + v to the bit (−0.0 included), without reading `s`.
-                            if first { *s = v + 0.0 } else { *s += v }
-                        }
-                    }
+        for (i, px) in hist.data().chunks_exact(stride).enumerate() {
+            let (x, y) = (t.x0 as usize + i % t.width as usize, t.y0 as usize + i / t.width as usize);
+            let first = !std::mem::replace(&mut self.touched[y * self.width + x], true);
+            for b in 0..self.bins {
+                let dst = &mut self.sums[b * plane + (y * self.width + x) * 3..][..3];
+                for (s, v) in dst.iter_mut().zip(&px[b * 3..b * 3 + 3]) {
+                    // v + 0.0 is 0.0 + v to the bit (−0.0 included), without reading `s`.
+                    if first { *s = v + 0.0 } else { *s += v }
                 }
             }
         }
