@@ -15,6 +15,10 @@ use lux_coordinator::job::JobSpec;
 use lux_coordinator::store::Store;
 use std::time::Instant;
 
+#[path = "shared/thread_cpu.rs"]
+mod thread_cpu;
+use thread_cpu::ThreadCpu;
+
 fn main() {
     let arg = |i: usize, default: u64| std::env::args().nth(i).and_then(|s| s.parse().ok()).unwrap_or(default);
     let (width, height, bins, batches, threads) = (arg(1, 640), arg(2, 480), arg(3, 200), arg(4, 4), arg(5, 2));
@@ -48,11 +52,11 @@ fn main() {
             .map(|t| {
                 let (job, chunks) = (&job, &chunks);
                 s.spawn(move || {
-                    let cpu0 = thread_cpu_seconds();
+                    let cpu0 = ThreadCpu::now().total();
                     for (unit, chunk) in chunks.iter().filter(|(u, _)| (*u as usize % tiles) % threads as usize == t) {
                         job.ingest(*unit, chunk).expect("ingest");
                     }
-                    thread_cpu_seconds() - cpu0
+                    ThreadCpu::now().total() - cpu0
                 })
             })
             .collect();
@@ -74,7 +78,7 @@ fn main() {
     );
     // What finalisation reads back: every shard of every tile, as the sums of all merged units.
     let started = Instant::now();
-    let cpu0 = thread_cpu_seconds();
+    let cpu0 = ThreadCpu::now().total();
     for shard in 0..job.shard_count() {
         for tile in 0..tiles {
             job.read_accumulator(shard, tile).expect("read").expect("every tile was merged");
@@ -84,18 +88,7 @@ fn main() {
         "read back every shard × tile ({} × {tiles}) in {:.2} s, {:.2} s CPU, on one thread",
         job.shard_count(),
         started.elapsed().as_secs_f64(),
-        thread_cpu_seconds() - cpu0
+        ThreadCpu::now().total() - cpu0
     );
     let _ = std::fs::remove_dir_all(&dir);
-}
-
-/// User + system CPU seconds of the calling thread (Linux, 100 ticks per
-/// second as the kernel reports them in /proc): the machine is shared, so
-/// wall time alone mixes in other processes.
-fn thread_cpu_seconds() -> f64 {
-    let stat = std::fs::read_to_string("/proc/thread-self/stat").unwrap_or_default();
-    // Fields after the command name, which is in parentheses and may hold spaces.
-    let rest = stat.rsplit_once(')').map(|(_, r)| r).unwrap_or("");
-    let field = |n: usize| rest.split_whitespace().nth(n).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
-    (field(11) + field(12)) / 100.0
 }

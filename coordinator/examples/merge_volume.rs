@@ -15,6 +15,10 @@ use lux_coordinator::job::JobSpec;
 use lux_coordinator::store::Store;
 use std::time::Instant;
 
+#[path = "shared/thread_cpu.rs"]
+mod thread_cpu;
+use thread_cpu::ThreadCpu;
+
 fn main() {
     let arg = |i: usize, default: u64| std::env::args().nth(i).and_then(|s| s.parse().ok()).unwrap_or(default);
     let (width, height, bins, batches, repeats) = (arg(1, 640), arg(2, 480), arg(3, 200), arg(4, 1), arg(5, 3));
@@ -45,12 +49,12 @@ fn main() {
     let (mut seconds, mut kernel_seconds) = (Vec::new(), Vec::new());
     for repeat in 0..repeats {
         let mut volume = MergedVolume::for_job(&job, u64::MAX).expect("a fresh job's volume");
-        let (started, cpu_before) = (Instant::now(), thread_cpu_seconds());
+        let (started, cpu_before) = (Instant::now(), ThreadCpu::now());
         for (unit, hist) in job.units().iter().zip(&hists) {
             volume.add(unit.index, hist);
         }
         let s = started.elapsed().as_secs_f64();
-        let cpu = thread_cpu_seconds();
+        let cpu = ThreadCpu::now();
         let (user, kernel) = (cpu.user - cpu_before.user, cpu.kernel - cpu_before.kernel);
         assert!(volume.holds_all());
         println!(
@@ -70,18 +74,4 @@ fn main() {
         kernel_seconds[kernel_seconds.len() / 2]
     );
     let _ = std::fs::remove_dir_all(&dir);
-}
-
-/// This thread's CPU time so far, seconds.
-struct CpuSeconds {
-    user: f64,
-    kernel: f64,
-}
-
-fn thread_cpu_seconds() -> CpuSeconds {
-    let stat = std::fs::read_to_string("/proc/thread-self/stat").unwrap_or_default();
-    // Fields after the command name, which is in parentheses and may hold spaces.
-    let rest = stat.rsplit_once(')').map(|(_, r)| r).unwrap_or("");
-    let field = |n: usize| rest.split_whitespace().nth(n).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
-    CpuSeconds { user: field(11) / 100.0, kernel: field(12) / 100.0 }
 }

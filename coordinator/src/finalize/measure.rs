@@ -156,6 +156,7 @@ fn measure_plane(plane: &[f64], width: usize, tiles: &[TileRect], mask: &Emitter
         unmasked: LuminanceHistogram::default(),
         all: LuminanceHistogram::default(),
     };
+    debug_assert_eq!(mask.width as usize, width, "the mask is the frame's");
     for (rect, e) in tiles.iter().zip(&mut m.tile_energy) {
         let (x0, tile_width) = (rect.x0 as usize, rect.width as usize);
         for y in rect.y0 as usize..(rect.y0 + rect.height) as usize {
