@@ -47,8 +47,10 @@ fi
 venv=target/schemathesis-venv
 if ! "$venv/bin/schemathesis" --version 2> /dev/null | grep -q "version $schemathesis_version\$"; then
   echo "== installing schemathesis $schemathesis_version into $venv"
-  python3 -m venv "$venv"
-  "$venv/bin/pip" install --quiet --disable-pip-version-check "schemathesis==$schemathesis_version"
+  # --clear and `python -m pip`: a venv made under another checkout's path
+  # (a moved or copied target/) has scripts whose #! lines name that path.
+  python3 -m venv --clear "$venv"
+  "$venv/bin/python" -m pip install --quiet --disable-pip-version-check "schemathesis==$schemathesis_version"
 fi
 py=$venv/bin/python
 

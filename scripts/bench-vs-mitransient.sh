@@ -32,10 +32,10 @@ helper="$root/scripts/bench_vs_mitransient.py"
 work="$root/target/bench-vs-mitransient"
 mkdir -p "$work"
 
-if [ ! -x "$venv/bin/python" ] || ! "$venv/bin/pip" show --quiet mitransient mitsuba openexr matplotlib >/dev/null 2>&1; then
+if [ ! -x "$venv/bin/python" ] || ! "$venv/bin/python" -m pip show --quiet mitransient mitsuba openexr matplotlib >/dev/null 2>&1; then
   echo "installing mitsuba 3.9.1 and mitransient 1.3.1 into $venv"
-  python3 -m venv "$venv"
-  "$venv/bin/pip" install --quiet mitsuba==3.9.1 mitransient==1.3.1 numpy openexr matplotlib
+  python3 -m venv --clear "$venv" # --clear: see scripts/api-conformance.sh
+  "$venv/bin/python" -m pip install --quiet mitsuba==3.9.1 mitransient==1.3.1 numpy openexr matplotlib
 fi
 export DRJIT_LIBLLVM_PATH="$llvm/root/usr/lib/x86_64-linux-gnu/libLLVM.so.19.1"
 if [ ! -f "$DRJIT_LIBLLVM_PATH" ]; then
