@@ -22,11 +22,12 @@ use std::time::{Duration, Instant};
 pub const DEFAULT_CHECKPOINT_SECONDS: u64 = 60;
 
 /// The largest volume of several time-bin shards that `lux render` merges
-/// in memory (`--volume-memory-mib`; W × H × bins × 24 bytes of f64 RGB
-/// sums); it must also be at most half the memory available to the process
-/// when the render starts (the machine's, or its container's). A one-shard
-/// volume (at most the 256 MiB finalisation holds anyway) always is. The
-/// toy's workload, 640 × 480 × 200 bins, is 1.47 GB.
+/// in memory (`--volume-memory-mib`; W × H × bins × 12 bytes of f32 RGB
+/// when each unit is a whole tile, else × 24 of f64 sums:
+/// `MergedVolume::bytes_for`); it must also be at most half the memory
+/// available to the process when the render starts (the machine's, or its
+/// container's). A one-shard volume (at most the 256 MiB finalisation holds
+/// anyway) always is. The toy's workload, 640 × 480 × 200 bins, is 0.74 GB.
 pub const DEFAULT_VOLUME_MEMORY_MIB: u64 = 4096;
 
 #[derive(Debug, Clone)]

@@ -44,7 +44,8 @@ pub struct RenderArgs {
     #[arg(long = "checkpoint-seconds", env = "LUX_CHECKPOINT_SECONDS", value_name = "SECONDS",
           default_value_t = crate::local::DEFAULT_CHECKPOINT_SECONDS)]
     pub checkpoint_seconds: u64,
-    /// A fresh render whose volume (W × H × bins × 24 bytes) is at most this
+    /// A fresh render whose volume (W × H × bins × 12 bytes, or × 24 when a
+    /// tile is traced in several batches) is at most this
     /// many MiB, and at most half the memory available, merges it in memory
     /// and finalises from there, without reading the store back; a larger
     /// one merges every unit into the store, with memory at about one

@@ -7,6 +7,7 @@
 //! are counts, so their order does not matter.
 
 use super::tonemap::{LuminanceHistogram, cell_of, luminance};
+use super::volume::TileSums;
 use crate::store::JobStore;
 use lux_common::emitter_mask::{EmitterMask, emitter_mask};
 use lux_common::histogram::TileHistogram;
@@ -80,24 +81,31 @@ impl VolumeMeasure {
         {
             return;
         }
-        let inv_spp = 1.0 / self.spp as f64;
-        let (rect, stride, bins) = (self.tiles[tile], hist.pixel_stride(), self.bins);
-        let energy = &mut self.tile_energy[tile * bins..][..bins];
-        for (i, px) in hist.data().chunks_exact(stride).enumerate() {
-            let (x, y) = (rect.x0 + i as u32 % rect.width, rect.y0 + i as u32 / rect.width);
-            let masked = self.mask.is_masked(x, y);
-            for (b, e) in energy.iter_mut().enumerate() {
-                // `+ 0.0`: the store's sum of one unit is 0.0 + v (−0.0 becomes 0.0).
-                let rgb = [0, 1, 2].map(|c| (px[b * 3 + c] + 0.0) * inv_spp);
-                let lum = pixel_luminance(rgb);
-                *e += lum;
-                let cell = cell_of(lum);
-                self.all.add_cell(cell);
-                if !masked {
-                    self.unmasked.add_cell(cell);
-                }
-            }
+        let m = measure_tile(self.tiles[tile], hist.data(), self.bins, 1.0 / self.spp as f64, &self.mask);
+        self.add_tile(tile, m);
+    }
+
+    /// Measures every tile from its sums (`tiles[i]` is tile i's rectangle
+    /// and sums in the tile-histogram layout, every bin; a volume kept in
+    /// memory by `lux render`), tiles in parallel.
+    pub(super) fn add_tile_sums(&mut self, tiles: &[(TileRect, TileSums)], inv_spp: f64) {
+        let (bins, mask) = (self.bins, &self.mask);
+        let per_tile: Vec<TileMeasure> = tiles
+            .par_iter()
+            .map(|(rect, sums)| match sums {
+                TileSums::Rounded(values) => measure_tile(*rect, values, bins, inv_spp, mask),
+                TileSums::Summed(sums) => measure_tile(*rect, sums, bins, inv_spp, mask),
+            })
+            .collect();
+        for (tile, m) in per_tile.into_iter().enumerate() {
+            self.add_tile(tile, m);
         }
+    }
+
+    fn add_tile(&mut self, tile: usize, m: TileMeasure) {
+        self.tile_energy[tile * self.bins..][..self.bins].copy_from_slice(&m.energy);
+        self.unmasked.merge(&m.unmasked);
+        self.all.merge(&m.all);
         self.measured[tile] = true;
     }
 
@@ -141,6 +149,45 @@ impl VolumeMeasure {
 /// Luminance of a pixel's radiance, as the frames see it (f32 channels).
 fn pixel_luminance(rgb: [f64; 3]) -> f64 {
     luminance(rgb.map(|c| c as f32))
+}
+
+/// One tile's figures: each bin's energy, and the luminance histograms.
+struct TileMeasure {
+    energy: Vec<f64>,
+    unmasked: LuminanceHistogram,
+    all: LuminanceHistogram,
+}
+
+/// Measures one tile's sums (`data`, tile-histogram layout, `bins` per
+/// pixel), summing each bin's energy over the tile's pixels row-major, as
+/// [`measure_plane`] does within a tile.
+fn measure_tile<T: Copy + Into<f64>>(
+    rect: TileRect,
+    data: &[T],
+    bins: usize,
+    inv_spp: f64,
+    mask: &EmitterMask,
+) -> TileMeasure {
+    let mut m = TileMeasure {
+        energy: vec![0.0; bins],
+        unmasked: LuminanceHistogram::default(),
+        all: LuminanceHistogram::default(),
+    };
+    for (i, px) in data.chunks_exact(bins * 3).enumerate() {
+        let (x, y) = (rect.x0 + i as u32 % rect.width, rect.y0 + i as u32 / rect.width);
+        let masked = mask.is_masked(x, y);
+        for (e, rgb) in m.energy.iter_mut().zip(px.chunks_exact(3)) {
+            // `+ 0.0`: the store's sum of one unit is 0.0 + v (−0.0 becomes 0.0).
+            let lum = pixel_luminance([0, 1, 2].map(|c| (rgb[c].into() + 0.0) * inv_spp));
+            *e += lum;
+            let cell = cell_of(lum);
+            m.all.add_cell(cell);
+            if !masked {
+                m.unmasked.add_cell(cell);
+            }
+        }
+    }
+    m
 }
 
 /// One bin plane's figures.

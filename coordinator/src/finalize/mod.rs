@@ -166,7 +166,7 @@ pub fn finalize_from(
     // A volume in memory that holds every unit is complete; `lux render`
     // writes it to the store only if the store outlives the render.
     let KeptWhileTracing { volume, measure: measured_while_tracing } = kept;
-    let in_memory = volume.and_then(|v| v.into_planes(store));
+    let in_memory = volume.and_then(|v| v.into_complete(store));
     let (done, total) = store.progress();
     if in_memory.is_none() && done != total {
         return Err(FinalizeError::Incomplete { id: store.job.id.clone(), done, total });
@@ -205,12 +205,7 @@ pub fn finalize_from(
     // shard), so its frames come from the same values as a one-shard
     // volume's.
     let mut kept = None;
-    let in_memory = in_memory.map(|v| v.planes);
     let from_memory = in_memory.is_some();
-    let plane_len = frame.plane_len();
-    let memory_shard = |first: u32, count: u32| {
-        in_memory.as_deref().map(|v| &v[first as usize * plane_len..][..count as usize * plane_len])
-    };
     let measured_while_tracing = measured_while_tracing.filter(|m| m.is_complete_for(store));
     let measured_before = measured_while_tracing.is_some();
     let store_reads = match (from_memory, measured_before || shards == 1) {
@@ -222,12 +217,11 @@ pub fn finalize_from(
         Some(measure) => measure,
         None => {
             let mut measure = VolumeMeasure::empty(store);
-            for shard in 0..shards {
+            if let Some(volume) = &in_memory {
+                measure.add_tile_sums(&volume.tiles, volume.inv_spp);
+            }
+            for shard in (0..shards).filter(|_| !from_memory) {
                 let (first, count) = store.shard_range(shard);
-                if let Some(planes) = memory_shard(first, count) {
-                    measure.add_planes(first, planes, frame.width);
-                    continue;
-                }
                 let planes = load_shard(store, &frame, shard, count as usize)?;
                 measure.add_planes(first, &planes, frame.width);
                 if shards == 1 {
@@ -245,19 +239,40 @@ pub fn finalize_from(
     // Where finalisation's time goes (LUX_LOG=lux_coordinator=debug), per
     // writer in the order of `writers`.
     let mut seconds = vec![0.0; writers.len()];
-    for shard in 0..shards {
-        let (first, count) = store.shard_range(shard);
-        let loaded = match (memory_shard(first, count), kept.take()) {
-            (Some(_), _) => None,
-            (None, Some(planes)) => Some(planes),
-            (None, None) => Some(load_shard(store, &frame, shard, count as usize)?),
-        };
-        let planes = loaded.as_deref().or(memory_shard(first, count)).unwrap_or_default();
-        let shard = Shard { first_bin: first, planes, exposure: exposure.exposure };
+    // Of a volume in memory: taking its planes from the tiles.
+    let mut planes_seconds = 0.0;
+    let mut write_shard = |first_bin: u32, planes: &[f64]| -> Result<(), FinalizeError> {
+        let shard = Shard { first_bin, planes, exposure: exposure.exposure };
         for (writer, seconds) in writers.iter_mut().zip(&mut seconds) {
             let started = std::time::Instant::now();
             writer.shard(&frame, &shard)?;
             *seconds += started.elapsed().as_secs_f64();
+        }
+        Ok(())
+    };
+    match &in_memory {
+        // A few bins at a time from the tiles, into one buffer: no second
+        // volume-sized allocation.
+        Some(volume) => {
+            let piece = memory_piece_bins(&frame);
+            let mut planes = Vec::new();
+            for first in (0..frame.bins as usize).step_by(piece) {
+                let count = piece.min(frame.bins as usize - first);
+                let started = std::time::Instant::now();
+                volume.planes_into(first, count, &mut planes);
+                planes_seconds += started.elapsed().as_secs_f64();
+                write_shard(first as u32, &planes)?;
+            }
+        }
+        None => {
+            for shard in 0..shards {
+                let (first, count) = store.shard_range(shard);
+                let planes = match kept.take() {
+                    Some(planes) => planes,
+                    None => load_shard(store, &frame, shard, count as usize)?,
+                };
+                write_shard(first, &planes)?;
+            }
         }
     }
     drop(in_memory);
@@ -297,6 +312,7 @@ pub fn finalize_from(
         from_memory,
         store_reads,
         measure_seconds,
+        planes_seconds,
         frames_and_movie_seconds = seconds[0],
         exr_seconds = seconds[1],
         steady_seconds = seconds[2],
@@ -304,6 +320,16 @@ pub fn finalize_from(
         "finalisation's parts"
     );
     Ok(report)
+}
+
+/// How many bins of a volume in memory finalisation takes at a time: about
+/// 8 MiB of planes, but at least 4 per core (8 on 2 cores), so the writers
+/// (a bin per task) have work for every core. Larger pieces were slower at
+/// 640 × 480 (README, "The volume kept as its tiles").
+fn memory_piece_bins(frame: &Frame) -> usize {
+    let plane_bytes = frame.plane_len() * std::mem::size_of::<f64>();
+    let at_least = 4 * rayon::current_num_threads().max(2);
+    ((8 << 20) / plane_bytes.max(1)).max(at_least).min(frame.bins.max(1) as usize)
 }
 
 /// Shard `shard` (`count` bins) of the whole frame, divided by the samples per pixel.

@@ -364,7 +364,7 @@ fn outputs_from_a_volume_of_several_shards_in_memory_equal_the_stores() {
     use lux_coordinator::finalize::{ExrPrecision, KeptWhileTracing, MergedVolume};
     let (memory, read) = (job_of_whole_tiles("several-memory"), job_of_whole_tiles("several-read"));
     let bytes = MergedVolume::bytes_for(&memory);
-    assert_eq!(bytes, 16 * 8 * 12 * 24);
+    assert_eq!(bytes, 16 * 8 * 12 * 12, "f32 RGB: each unit is a whole tile");
     assert!(MergedVolume::for_job(&memory, bytes - 1).is_none(), "kept a volume over its budget");
     let mut volume = MergedVolume::for_job(&memory, bytes).expect("a fresh job within its budget");
     for unit in memory.units().to_vec() {
