@@ -2,19 +2,18 @@
 //!
 //! The store is what a killed render resumes from. Each traced histogram
 //! is rounded as the store would merge it and kept here, in plan order,
-//! tile by tile in the store's own layout: a tile's first unit is its
-//! histogram itself (moved, not copied), later units of the tile are added
-//! to it. A checkpoint ([`MergedVolume::checkpoint`]) writes the tiles that
+//! tile by tile in the store's own layout (a tile histogram's); later units
+//! of a tile are added to its first. A checkpoint ([`MergedVolume::checkpoint`]) writes the tiles that
 //! gained units since the last one, as the sums that merging each unit into
 //! the store would have made (the same rounded values added in the same
 //! order: test `local_render::a_checkpoint_writes_what_merging_each_unit_would`),
 //! and finalising from memory gives the same bytes as finalising from the
 //! store (test `outputs_from_memory_equal_outputs_from_the_store`).
 //!
-//! A tile of one unit (every tile, when each unit is a whole tile) is kept
-//! as f32: its values are the f32 roundings the store adds, so nothing is
-//! lost, and the volume takes half the memory and half the page faults of
-//! f64 sums. A tile's second unit turns it into f64 sums, as the store's.
+//! When each unit is a whole tile (the default), each tile is kept as f32:
+//! its values are the f32 roundings the store adds, so nothing is lost, and
+//! the volume takes half the memory and half the page faults of f64 sums.
+//! A plan of several units per tile keeps f64 sums, as the store does.
 //! Copying each tile into a volume of bin planes as it came, as before,
 //! took most of this thread's CPU from the tracer (README, "The volume kept
 //! as its tiles"); finalisation now takes the planes a few bins at a time
@@ -117,14 +116,15 @@ impl MergedVolume {
         self.dropped[unit as usize] = hist.dropped;
         let sums = &mut self.sums[tile];
         *sums = Some(match sums.take() {
-            // The store's first sum of a value is 0.0 + v (−0.0 becomes 0.0);
+            // The plan's only unit of this tile (`one_unit_per_tile`). The
+            // store's first sum of a value is 0.0 + v (−0.0 becomes 0.0), and
             // the value is an f32 already, so `as f32` is exact.
-            // The plan's only unit of this tile (`one_unit_per_tile`).
             None if self.tiles.len() == self.units.len() => {
                 TileSums::Rounded(hist.data().iter().map(|&v| (v + 0.0) as f32).collect())
             }
             // More units will come: f64 sums from the start, not f32 first.
             None => TileSums::Summed(hist.data().iter().map(|&v| v + 0.0).collect()),
+            // Not reached in a plan of one unit per tile; kept exact anyway.
             Some(TileSums::Rounded(first)) => {
                 TileSums::Summed(first.iter().zip(hist.data()).map(|(&s, v)| f64::from(s) + v).collect())
             }
