@@ -6,8 +6,9 @@
 //! exposure. Then it hands each shard to every [`OutputWriter`] in turn, and
 //! lets each writer finish. A volume of one shard is read once and kept
 //! between the two; a larger one is read twice, unless `lux render` measured
-//! each tile as it merged it. A new output format is one new writer in its
-//! own file.
+//! each tile as it merged it. A volume `lux render` kept in memory is
+//! measured from its tiles and handed to the writers a few bins at a time
+//! (`volume.rs`). A new output format is one new writer in its own file.
 
 mod exr_bins;
 mod exr_file;

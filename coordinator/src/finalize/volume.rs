@@ -35,11 +35,19 @@ pub(super) enum TileSums {
 }
 
 impl TileSums {
-    /// The store's sums, as f64.
+    /// The store's sums, as f64 (a checkpoint writes them).
     fn to_f64(&self) -> Vec<f64> {
         match self {
             TileSums::Rounded(values) => values.iter().map(|&v| f64::from(v)).collect(),
             TileSums::Summed(sums) => sums.clone(),
+        }
+    }
+
+    /// The same, taking the sums without a copy when they are f64 already.
+    fn into_f64(self) -> Vec<f64> {
+        match self {
+            TileSums::Summed(sums) => sums,
+            rounded => rounded.to_f64(),
         }
     }
 }
@@ -124,11 +132,8 @@ impl MergedVolume {
             }
             // More units will come: f64 sums from the start, not f32 first.
             None => TileSums::Summed(hist.data().iter().map(|&v| v + 0.0).collect()),
-            // Not reached in a plan of one unit per tile; kept exact anyway.
-            Some(TileSums::Rounded(first)) => {
-                TileSums::Summed(first.iter().zip(hist.data()).map(|(&s, v)| f64::from(s) + v).collect())
-            }
-            Some(TileSums::Summed(mut sums)) => {
+            Some(sums) => {
+                let mut sums = sums.into_f64();
                 sums.iter_mut().zip(hist.data()).for_each(|(s, v)| *s += v);
                 TileSums::Summed(sums)
             }
