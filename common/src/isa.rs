@@ -28,6 +28,12 @@ pub enum Isa {
         /// Private: only [`Isa::avx2`] makes one, after checking the CPU.
         _checked: Checked,
     },
+    /// AVX-512 (F, VL, DQ, BW, CD) with AVX2 and FMA (x86-64-v4 CPUs).
+    #[cfg(target_arch = "x86_64")]
+    Avx512 {
+        /// Private: only [`Isa::avx512`] makes one, after checking the CPU.
+        _checked: Checked,
+    },
 }
 
 /// Proof that the running CPU was checked for AVX2 and FMA.
@@ -37,7 +43,22 @@ pub struct Checked(());
 impl Isa {
     /// The widest instruction set of this list the running CPU has (checked once, then cached by std).
     pub fn best() -> Isa {
-        Isa::avx2().unwrap_or(Isa::Baseline)
+        Isa::avx512().or_else(Isa::avx2).unwrap_or(Isa::Baseline)
+    }
+
+    /// AVX-512 F, VL, DQ, BW and CD with AVX2 and FMA, if the running CPU has them all.
+    pub fn avx512() -> Option<Isa> {
+        #[cfg(target_arch = "x86_64")]
+        if Isa::avx2().is_some()
+            && std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512vl")
+            && std::arch::is_x86_feature_detected!("avx512dq")
+            && std::arch::is_x86_feature_detected!("avx512bw")
+            && std::arch::is_x86_feature_detected!("avx512cd")
+        {
+            return Some(Isa::Avx512 { _checked: Checked(()) });
+        }
+        None
     }
 
     /// AVX2 with FMA, if the running CPU has both.
@@ -55,7 +76,8 @@ impl Isa {
         match name {
             "baseline" => Ok(Isa::Baseline),
             "avx2" => Isa::avx2().ok_or_else(|| "this CPU has no AVX2 and FMA".to_string()),
-            other => Err(format!("unknown instruction set {other:?}: baseline or avx2")),
+            "avx512" => Isa::avx512().ok_or_else(|| "this CPU has no AVX-512 (F, VL, DQ, BW, CD)".to_string()),
+            other => Err(format!("unknown instruction set {other:?}: baseline, avx2 or avx512")),
         }
     }
 
@@ -65,6 +87,8 @@ impl Isa {
             Isa::Baseline => "baseline",
             #[cfg(target_arch = "x86_64")]
             Isa::Avx2 { .. } => "avx2",
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512 { .. } => "avx512",
         }
     }
 
@@ -84,6 +108,15 @@ impl Isa {
                     run_avx2(f)
                 }
             }
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512 { .. } => {
+                #[allow(unsafe_code)]
+                // SAFETY: an `Isa::Avx512` exists only where `Isa::avx512`
+                // found the CPU to have every feature `run_avx512` enables.
+                unsafe {
+                    run_avx512(f)
+                }
+            }
         }
     }
 }
@@ -92,5 +125,12 @@ impl Isa {
 #[target_feature(enable = "avx,avx2,fma")]
 #[inline]
 fn run_avx2<R>(f: impl FnOnce() -> R) -> R {
+    f()
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx,avx2,fma,avx512f,avx512vl,avx512dq,avx512bw,avx512cd")]
+#[inline]
+fn run_avx512<R>(f: impl FnOnce() -> R) -> R {
     f()
 }
