@@ -51,7 +51,9 @@ fn main() {
         Ok(name) => Isa::named(&name).expect("LUX_BENCH_ISA"),
         Err(_) => Isa::best(),
     };
-    let units = plan_units(width, height, spp, PlanShape { tile_size: 64, batch_spp: spp });
+    // LUX_BENCH_TILE=N: tiles of N pixels instead of the default 64.
+    let tile_size = std::env::var("LUX_BENCH_TILE").map_or(64, |t| t.parse().expect("LUX_BENCH_TILE"));
+    let units = plan_units(width, height, spp, PlanShape { tile_size, batch_spp: spp });
     let paths = width as f64 * height as f64 * spp as f64;
     let mut rates = Vec::new();
     for run in 0..repeats {
