@@ -88,14 +88,14 @@ impl Aggregate {
 
     /// Nearest hit with distance in (0, t_max_m). Ties go to the primitive
     /// tested first; only a strictly nearer one replaces it.
-    #[inline(always)] // in the AVX2 copy of the tracer's loop (crate::isa)
+    #[inline(always)] // in the wider copies of the tracer's loop (crate::isa)
     pub fn closest_hit(&self, ray: &Ray, t_max_m: f64) -> Option<PrimitiveHit> {
         if self.linear { self.closest_hit_scan(ray, t_max_m) } else { self.closest_hit_bvh(ray, t_max_m) }
     }
 
     /// Whether any primitive but those of object `skip` lies along the ray
     /// within (0, t_max_m); stops at the first one found.
-    #[inline(always)] // in the AVX2 copy of the tracer's loop (crate::isa)
+    #[inline(always)] // in the wider copies of the tracer's loop (crate::isa)
     pub fn any_hit(&self, ray: &Ray, t_max_m: f64, skip: u32) -> bool {
         if self.linear { self.any_hit_scan(ray, t_max_m, skip) } else { self.any_hit_bvh(ray, t_max_m, skip) }
     }
@@ -131,7 +131,7 @@ impl Aggregate {
     /// A small scene's closest hit: the spheres at once, the quads at once,
     /// then the other shapes one by one. Ties go to the lower object index,
     /// as in the oracle.
-    #[inline(always)] // in the AVX2 copy of the tracer's loop (crate::isa)
+    #[inline(always)] // in the wider copies of the tracer's loop (crate::isa)
     fn closest_hit_scan(&self, ray: &Ray, t_max_m: f64) -> Option<PrimitiveHit> {
         let best = self.quads.closest_hit(ray, t_max_m, self.spheres.closest_hit(ray, t_max_m));
         let mut best = best.map(|h| PrimitiveHit { object: h.object, primitive: 0, t_m: h.t_m });
@@ -152,7 +152,7 @@ impl Aggregate {
     }
 
     /// A small scene's any hit: the spheres, the quads, then the other shapes.
-    #[inline(always)] // in the AVX2 copy of the tracer's loop (crate::isa)
+    #[inline(always)] // in the wider copies of the tracer's loop (crate::isa)
     fn any_hit_scan(&self, ray: &Ray, t_max_m: f64, skip: u32) -> bool {
         if self.spheres.any_hit(ray, t_max_m, skip) || self.quads.any_hit(ray, t_max_m, skip) {
             return true;

@@ -49,7 +49,7 @@ impl Estimator {
     /// the light-vertex connection's pdf of the same path in the same
     /// measure ([`crate::light_path::connection_pdf`]; 0 where it could not
     /// have produced it).
-    #[inline(always)] // in the AVX2 copy of the tracer's loop (crate::isa)
+    #[inline(always)] // in the wider copies of the tracer's loop (crate::isa)
     pub fn emitter_hit_weight(
         self,
         after_specular: bool,

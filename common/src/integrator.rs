@@ -50,7 +50,7 @@ impl<D: FnMut(f64, Rgb)> Contributions<D> {
 }
 
 /// Traces one camera path starting with `primary`. Always inlined, so the
-/// AVX2 copy of the tracer's loop ([`crate::isa`]) holds it.
+/// AVX2 and AVX-512 copies of the tracer's loop ([`crate::isa`]) hold it.
 #[inline(always)]
 pub fn trace_path(
     scene: &Scene,
@@ -210,7 +210,7 @@ struct Connection {
 /// shading `sp`, material `material`) to the light vertex `lv`: both BSDFs,
 /// the geometry between them, visibility, and the weight of the connection
 /// against next-event estimation and the BSDF sample at the light vertex.
-#[inline(always)] // in the AVX2 copy of the tracer's loop (crate::isa)
+#[inline(always)] // in the wider copies of the tracer's loop (crate::isa)
 fn connect(
     scene: &Scene,
     sp: &ShadingPoint,

@@ -1,21 +1,24 @@
-//! Which instruction set the tracer's loop runs as: the baseline, or AVX2 with FMA where the CPU has them.
+//! Which instruction set the tracer's loop runs as: the baseline, AVX2 with FMA, or AVX-512, the widest the CPU has.
 //!
 //! The release build targets baseline x86-64 (SSE2: two f64 lanes), so its
-//! binaries run on any x86-64 machine. The tracer's loop is compiled a second
-//! time with AVX2 and FMA enabled (four f64 lanes, used first of all by the
-//! sphere pass of [`crate::shape_batch`]), and [`Isa::run`] picks that copy
-//! when the running CPU has both (README, "The sphere pass at a fixed width,
-//! and an AVX2 copy of the tracer", has what it gains).
+//! binaries run on any x86-64 machine. The tracer's loop is compiled twice
+//! more: with AVX2 and FMA enabled (four f64 lanes, used first of all by the
+//! sphere pass of [`crate::shape_batch`]), and with AVX-512 as well (eight
+//! lanes and mask registers: the gilded room's 8 spheres in one register).
+//! [`Isa::run`] picks the widest copy the running CPU has (README, "The
+//! sphere pass at a fixed width, and an AVX2 copy of the tracer" and "An
+//! AVX-512 copy of the tracer", has what each gains).
 //!
-//! Both copies compute the same f64 results bit for bit: Rust never fuses a
+//! Every copy computes the same f64 results bit for bit: Rust never fuses a
 //! multiply and an add unless the code asks (this code does not), and every
-//! other operation is IEEE-exact in either instruction set. The test
-//! `isa::both_copies_trace_the_same_histograms` (in `tests/it`) checks it on
-//! the machine it runs on, and the digest tests pin the baseline's results.
+//! other operation is IEEE-exact in any of these instruction sets. The test
+//! `isa::every_copy_traces_the_baselines_histograms` (in `tests/it`) checks
+//! it on the machine it runs on, and the digest tests pin the baseline's
+//! results.
 //!
-//! This file holds the workspace's only `unsafe`: calling the AVX2 copy,
-//! which is sound only on a CPU that has AVX2 and FMA, and an [`Isa::Avx2`]
-//! is only made after checking that.
+//! This file holds the workspace's only `unsafe`: calling a wider copy,
+//! which is sound only on a CPU that has its features, and an [`Isa::Avx2`]
+//! or [`Isa::Avx512`] is only made after checking them.
 
 /// An instruction set the tracer's loop is compiled for (a closed set).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -36,7 +39,7 @@ pub enum Isa {
     },
 }
 
-/// Proof that the running CPU was checked for AVX2 and FMA.
+/// Proof that the running CPU was checked for the features of its copy.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Checked(());
 

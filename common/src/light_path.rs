@@ -75,7 +75,7 @@ impl LightPathSample {
 /// power, a point on it uniformly by area and a direction cosine-weighted
 /// about its emitting normal, and returns the vertex where that ray first
 /// scatters diffusely.
-#[inline(always)] // in the AVX2 copy of the tracer's loop (crate::isa)
+#[inline(always)] // in the wider copies of the tracer's loop (crate::isa)
 pub fn trace_light_vertex(scene: &Scene, u: LightPathSample) -> Option<LightVertex> {
     let (u_area, u_dir) = (u.area, u.direction);
     let choice = scene.pick_light(u.pick)?;

@@ -89,7 +89,7 @@ impl Material {
     }
 
     /// Samples wi. `None` means the path is absorbed.
-    #[inline(always)] // in the AVX2 copy of the tracer's loop (crate::isa)
+    #[inline(always)] // in the wider copies of the tracer's loop (crate::isa)
     pub fn sample(&self, sp: &ShadingPoint, stream: &mut SampleStream) -> Option<BsdfSample> {
         match *self {
             Material::Lambertian { albedo, sides } => {
@@ -149,7 +149,7 @@ impl Material {
 
     /// BSDF value f(wo, wi) times |cos θi| and the solid-angle pdf of
     /// sampling wi, for lobes that have a pdf. Zero elsewhere.
-    #[inline(always)] // in the AVX2 copy of the tracer's loop (crate::isa)
+    #[inline(always)] // in the wider copies of the tracer's loop (crate::isa)
     pub fn eval(&self, sp: &ShadingPoint, wi: DVec3) -> BsdfEval {
         match *self {
             Material::Lambertian { albedo, sides } => {

@@ -63,7 +63,7 @@ impl DepositKernel {
 
     /// Adds `radiance` × bin weight for light arriving at `arrival_s` to
     /// `pixel`, one pixel's bins × RGB (bin k at `pixel[3k..3k + 3]`).
-    #[inline(always)] // in the AVX2 copy of the tracer's loop (crate::isa)
+    #[inline(always)] // in the wider copies of the tracer's loop (crate::isa)
     pub fn deposit(&self, arrival_s: f64, radiance: Rgb, pixel: &mut [f64]) {
         match self {
             DepositKernel::Table(table) => table.deposit(arrival_s, radiance, pixel),
@@ -147,7 +147,7 @@ impl GaussianTable {
         (hi > lo).then(|| (lo, hi, (first_bin + lo as i64) as usize))
     }
 
-    #[inline(always)] // in the AVX2 copy of the tracer's loop (crate::isa)
+    #[inline(always)] // in the wider copies of the tracer's loop (crate::isa)
     pub fn deposit(&self, arrival_s: f64, radiance: Rgb, pixel: &mut [f64]) {
         let Some((bin, node, v)) = self.locate(arrival_s) else { return };
         let Some((lo, hi, first)) = self.tap_range(bin) else { return };

@@ -115,7 +115,7 @@ impl SampleStream {
 
     /// Uniform in [0, 1): 53 random bits (independent), or a 32-bit Sobol
     /// coordinate centred in its 2^−32 interval (sobol).
-    #[inline(always)] // in the AVX2 copy of the tracer's loop (crate::isa)
+    #[inline(always)] // in the wider copies of the tracer's loop (crate::isa)
     pub fn next_f64(&mut self) -> f64 {
         match self.sobol_index_reversed {
             None => self.next_independent(),
@@ -126,7 +126,7 @@ impl SampleStream {
         }
     }
 
-    #[inline(always)] // in the AVX2 copy of the tracer's loop (crate::isa)
+    #[inline(always)] // in the wider copies of the tracer's loop (crate::isa)
     pub fn next_2d(&mut self) -> DVec2 {
         match self.sobol_index_reversed {
             None => DVec2::new(self.next_independent(), self.next_independent()),
@@ -137,7 +137,7 @@ impl SampleStream {
         }
     }
 
-    #[inline(always)] // in the AVX2 copy of the tracer's loop (crate::isa)
+    #[inline(always)] // in the wider copies of the tracer's loop (crate::isa)
     pub fn next_3d(&mut self) -> DVec3 {
         match self.sobol_index_reversed {
             None => DVec3::new(self.next_independent(), self.next_independent(), self.next_independent()),

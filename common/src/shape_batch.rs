@@ -168,7 +168,7 @@ impl SphereBatch {
     }
 
     /// The nearest sphere hit within (0, t_max_m); ties go to the earlier sphere.
-    #[inline(always)] // in the AVX2 copy of the tracer's loop (crate::isa)
+    #[inline(always)] // in the wider copies of the tracer's loop (crate::isa)
     pub fn closest_hit(&self, ray: &Ray, t_max_m: f64) -> Option<BatchHit> {
         // A pass as wide as the scene's spheres: the gilded room has 8.
         if self.len <= HALF_SPHERES {
@@ -194,7 +194,7 @@ impl SphereBatch {
     }
 
     /// Whether a sphere other than object `skip` lies along the ray within (0, t_max_m).
-    #[inline(always)] // in the AVX2 copy of the tracer's loop (crate::isa)
+    #[inline(always)] // in the wider copies of the tracer's loop (crate::isa)
     pub fn any_hit(&self, ray: &Ray, t_max_m: f64, skip: u32) -> bool {
         if self.len <= HALF_SPHERES {
             self.any_hit_n::<HALF_SPHERES>(ray, t_max_m, skip)
@@ -265,7 +265,7 @@ impl QuadBatch {
     /// Folds the quads' hits into `best` (the nearest so far, or `None`
     /// within t_max_m): a nearer hit replaces it, and so does an equal one of
     /// an earlier object.
-    #[inline(always)] // in the AVX2 copy of the tracer's loop (crate::isa)
+    #[inline(always)] // in the wider copies of the tracer's loop (crate::isa)
     pub fn closest_hit(&self, ray: &Ray, t_max_m: f64, mut best: Option<BatchHit>) -> Option<BatchHit> {
         let mut mask = self.candidates(ray, best.map_or(t_max_m, |b| b.t_m));
         while mask != 0 {
@@ -281,7 +281,7 @@ impl QuadBatch {
     }
 
     /// Whether a quad other than object `skip` lies along the ray within (0, t_max_m).
-    #[inline(always)] // in the AVX2 copy of the tracer's loop (crate::isa)
+    #[inline(always)] // in the wider copies of the tracer's loop (crate::isa)
     pub fn any_hit(&self, ray: &Ray, t_max_m: f64, skip: u32) -> bool {
         let mut mask = self.candidates(ray, t_max_m);
         while mask != 0 {

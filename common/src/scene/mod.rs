@@ -154,7 +154,7 @@ impl Scene {
     }
 
     /// Nearest hit along the ray with distance in (0, t_max_m).
-    #[inline(always)] // in the AVX2 copy of the tracer's loop (crate::isa)
+    #[inline(always)] // in the wider copies of the tracer's loop (crate::isa)
     pub fn intersect(&self, ray: &Ray, t_max_m: f64) -> Option<SceneHit> {
         let hit = self.aggregate.closest_hit(ray, t_max_m)?;
         let shape = &self.objects[hit.object as usize].shape;
@@ -167,7 +167,7 @@ impl Scene {
     /// distance is ill-conditioned, and a convex or flat light cannot hide
     /// its own sampled point. (A mesh light can: the integrator passes
     /// `u32::MAX`, skipping nothing, and clips the distance instead.)
-    #[inline(always)] // in the AVX2 copy of the tracer's loop (crate::isa)
+    #[inline(always)] // in the wider copies of the tracer's loop (crate::isa)
     pub fn occluded(&self, ray: &Ray, t_max_m: f64, target: u32) -> bool {
         self.aggregate.any_hit(ray, t_max_m, target)
     }

@@ -189,7 +189,7 @@ impl Shape {
     }
 
     /// The hit record of primitive `primitive` at distance `t_m` along a ray known to hit it.
-    #[inline(always)] // in the AVX2 copy of the tracer's loop (crate::isa)
+    #[inline(always)] // in the wider copies of the tracer's loop (crate::isa)
     pub fn surface_at(&self, ray: &Ray, t_m: f64, primitive: u32) -> ShapeHit {
         let point = ray.at(t_m);
         let normal = match self {
@@ -217,7 +217,7 @@ impl Shape {
     /// Samples a direction from `reference` toward the shape. Spheres are
     /// sampled uniformly in the cone they subtend; quads, disks and meshes
     /// uniformly by area.
-    #[inline(always)] // in the AVX2 copy of the tracer's loop (crate::isa)
+    #[inline(always)] // in the wider copies of the tracer's loop (crate::isa)
     pub fn sample_toward(&self, reference: DVec3, u: DVec2) -> Option<ShapeSample> {
         match self {
             Shape::Sphere(s) => s.sample_toward(reference, u),
@@ -246,7 +246,7 @@ impl Shape {
 
     /// Solid-angle pdf of [`Shape::sample_toward`] choosing the point `hit`
     /// (reached from `reference` along unit direction `wi`).
-    #[inline(always)] // in the AVX2 copy of the tracer's loop (crate::isa)
+    #[inline(always)] // in the wider copies of the tracer's loop (crate::isa)
     pub fn pdf_toward(&self, reference: DVec3, wi: DVec3, hit: &ShapeHit) -> f64 {
         match self {
             Shape::Sphere(s) => s.pdf_toward(reference),
@@ -282,7 +282,7 @@ impl Sphere {
     /// the discriminant is formed from the distance between the centre and
     /// the ray's closest approach, and the near root from c/q, so neither
     /// suffers cancellation with a 1 km wall seen from a metre away.
-    #[inline(always)] // in the AVX2 copy of the tracer's loop (crate::isa)
+    #[inline(always)] // in the wider copies of the tracer's loop (crate::isa)
     pub fn hit_distance(&self, ray: &Ray, t_min_m: f64, t_max_m: f64) -> Option<f64> {
         let f = ray.origin - self.center;
         let b = -f.dot(ray.dir);
@@ -371,7 +371,7 @@ impl Quad {
         })
     }
 
-    #[inline(always)] // in the AVX2 copy of the tracer's loop (crate::isa)
+    #[inline(always)] // in the wider copies of the tracer's loop (crate::isa)
     pub fn hit_distance(&self, ray: &Ray, t_min_m: f64, t_max_m: f64) -> Option<f64> {
         let denom = self.normal.dot(ray.dir);
         if denom.abs() < 1e-14 {
