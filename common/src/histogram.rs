@@ -36,16 +36,33 @@ impl TileHistogram {
     /// A zeroed histogram, or an error if its memory cannot be allocated
     /// (a worker reports that instead of aborting).
     pub fn try_new(rect: TileRect, bins: u32) -> Result<TileHistogram, HistogramAllocError> {
+        let mut hist = TileHistogram::unallocated();
+        hist.reset(rect, bins)?;
+        Ok(hist)
+    }
+
+    /// A histogram of no pixels and no memory, for [`TileHistogram::reset`] to size.
+    pub fn unallocated() -> TileHistogram {
+        TileHistogram { rect: TileRect { x0: 0, y0: 0, width: 0, height: 0 }, bins: 0, data: Vec::new(), dropped: 0 }
+    }
+
+    /// Makes this a zeroed histogram of `rect` × `bins` in the memory it
+    /// already holds, growing it if need be: a render reuses the histogram
+    /// of a unit it is done with, so its pages are not faulted in afresh
+    /// for every unit (a third of a small render's page faults). On an error
+    /// the histogram is left empty.
+    pub fn reset(&mut self, rect: TileRect, bins: u32) -> Result<(), HistogramAllocError> {
         let len = (rect.pixel_count() as u64).saturating_mul(bins as u64).saturating_mul(3);
         let bytes = len.saturating_mul(8);
         let too_big = HistogramAllocError { bytes };
+        self.data.clear();
+        (self.rect, self.bins, self.dropped) = (rect, bins, 0);
         let len = usize::try_from(len).map_err(|_| too_big)?;
-        let mut data = Vec::new();
-        data.try_reserve_exact(len).map_err(|_| too_big)?;
+        self.data.try_reserve_exact(len).map_err(|_| too_big)?;
         // Zeroed on rayon's pool: a 64×64×200-bin tile is 20 MB, and zeroing
         // it on one thread left the other cores idle between units.
-        data.par_extend(rayon::iter::repeat_n(0.0, len));
-        Ok(TileHistogram { rect, bins, data, dropped: 0 })
+        self.data.par_extend(rayon::iter::repeat_n(0.0, len));
+        Ok(())
     }
 
     pub fn rect(&self) -> TileRect {

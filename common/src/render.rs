@@ -60,10 +60,32 @@ pub fn render_unit_on(
     unit: &Unit,
     isa: Isa,
 ) -> Result<TileHistogram, RenderError> {
+    render_unit_into(scene, settings, unit, isa, TileHistogram::unallocated())
+}
+
+/// [`render_unit`] in the memory of `recycled`, the histogram of a unit
+/// the caller is done with (of any tile; [`TileHistogram::reset`]): the
+/// same histogram, bit for bit, without faulting in fresh pages for it.
+pub fn render_unit_reusing(
+    scene: &Scene,
+    settings: &RenderSettings,
+    unit: &Unit,
+    recycled: TileHistogram,
+) -> Result<TileHistogram, RenderError> {
+    render_unit_into(scene, settings, unit, Isa::best(), recycled)
+}
+
+fn render_unit_into(
+    scene: &Scene,
+    settings: &RenderSettings,
+    unit: &Unit,
+    isa: Isa,
+    mut hist: TileHistogram,
+) -> Result<TileHistogram, RenderError> {
     check_unit(settings, unit)?;
     let tile = unit.tile;
     let camera = scene.camera(settings.width() as f64 / settings.height() as f64);
-    let mut hist = TileHistogram::try_new(tile, settings.bins().count())
+    hist.reset(tile, settings.bins().count())
         .map_err(|source| RenderError::OutOfMemory { unit: unit.index, source })?;
     // Built once per unit: a few hundred erfc calls.
     let kernel = DepositKernel::new(*settings.pulse(), *settings.bins());

@@ -9,7 +9,7 @@ use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 use lux_common::histogram::TileHistogram;
 use lux_common::job::Unit;
-use lux_common::render::render_unit;
+use lux_common::render::render_unit_reusing;
 use lux_common::scene::AssetResolver;
 use serde::Serialize;
 use std::path::PathBuf;
@@ -160,6 +160,10 @@ pub fn render_local(
         "where the volume is merged"
     );
     let measure = if volume.is_none() { VolumeMeasure::while_tracing(job) } else { None };
+    // Each merged histogram comes back for a later unit to trace into:
+    // faulting in a fresh 20 MB histogram per unit was a third of a small
+    // render's page faults (README, "Histograms traced into again").
+    let (recycle, recycled) = std::sync::mpsc::channel::<TileHistogram>();
     let kept = std::thread::scope(|scope| -> anyhow::Result<KeptWhileTracing> {
         let (sender, receiver) = std::sync::mpsc::sync_channel::<(Unit, TileHistogram)>(1);
         let ingester = scope.spawn(|| -> anyhow::Result<KeptWhileTracing> {
@@ -184,6 +188,7 @@ pub fn render_local(
                     }
                 }
                 bar.inc(1);
+                let _ = recycle.send(hist); // the tracer may have stopped
                 Ok(())
             });
             // Tracing ended: written unless the volume is whole and the
@@ -206,7 +211,8 @@ pub fn render_local(
                 break;
             }
             let traced = Instant::now();
-            let hist = render_unit(&job.job.scene, &job.job.settings, unit)?;
+            let memory = recycled.try_recv().unwrap_or_else(|_| TileHistogram::unallocated());
+            let hist = render_unit_reusing(&job.job.scene, &job.job.settings, unit, memory)?;
             trace_seconds += traced.elapsed().as_secs_f64();
             paths += unit.tile.pixel_count() as u64 * unit.samples.count;
             if sender.send((*unit, hist)).is_err() {

@@ -5,7 +5,7 @@ use crate::support::settings;
 use lux_common::chunk::{ChunkInfo, encode_chunk};
 use lux_common::histogram::TileHistogram;
 use lux_common::job::{SampleRange, TileRect, Unit};
-use lux_common::render::render_unit;
+use lux_common::render::{render_unit, render_unit_reusing};
 use lux_common::sampler::Sampler;
 use lux_common::scene::Scene;
 use lux_common::settings::{RenderSettings, RenderSettingsSpec};
@@ -69,6 +69,29 @@ fn rerendering_a_unit_gives_identical_bytes() {
     let (bytes_a, bytes_b) =
         (encode_chunk(&a, &info, 50).expect("encode"), encode_chunk(&b, &info, 50).expect("encode"));
     assert!(bytes_a == bytes_b, "chunk bytes differ");
+}
+
+/// Regression guard for recycled histograms (`lux render` traces each unit
+/// into the histogram of one it has merged): a unit traced into the lit
+/// histogram of another tile, larger or smaller, gives the sums a fresh
+/// histogram gets, bit for bit, its rectangle and its dropped count. A
+/// reset that kept the old values (or the old length) would fail here.
+#[test]
+fn a_unit_traced_into_a_recycled_histogram_equals_a_fresh_one() {
+    let scene = Scene::gilded_room();
+    let s = small();
+    let large = unit(TileRect { x0: 0, y0: 0, width: 48, height: 40 }, 0, 4);
+    let small_tile = unit(TILE, 8, 4);
+    for (first, second) in [(&large, &small_tile), (&small_tile, &large)] {
+        let recycled = render_unit(&scene, &s, first).expect("render");
+        assert!(recycled.data().iter().filter(|&&v| v > 0.0).count() > 1000, "the recycled histogram is lit");
+        let fresh = render_unit(&scene, &s, second).expect("render");
+        let reused = render_unit_reusing(&scene, &s, second, recycled).expect("render");
+        assert_eq!((reused.rect(), reused.bins(), reused.dropped), (fresh.rect(), fresh.bins(), fresh.dropped));
+        assert_eq!(reused.data().len(), fresh.data().len());
+        let differ = fresh.data().iter().zip(reused.data()).filter(|(a, b)| a.to_bits() != b.to_bits()).count();
+        assert_eq!(differ, 0, "{differ} of {} sums differ", fresh.data().len());
+    }
 }
 
 /// The thread count does not change a bit: each pixel's samples are summed
