@@ -50,15 +50,16 @@ impl TileHistogram {
     /// already holds, growing it if need be: a render reuses the histogram
     /// of a unit it is done with, so its pages are not faulted in afresh
     /// for every unit (a third of a small render's page faults). On an error
-    /// the histogram is left empty.
+    /// it is left [`TileHistogram::unallocated`], its memory kept.
     pub fn reset(&mut self, rect: TileRect, bins: u32) -> Result<(), HistogramAllocError> {
         let len = (rect.pixel_count() as u64).saturating_mul(bins as u64).saturating_mul(3);
         let bytes = len.saturating_mul(8);
         let too_big = HistogramAllocError { bytes };
+        *self = TileHistogram { data: std::mem::take(&mut self.data), ..TileHistogram::unallocated() };
         self.data.clear();
-        (self.rect, self.bins, self.dropped) = (rect, bins, 0);
         let len = usize::try_from(len).map_err(|_| too_big)?;
         self.data.try_reserve_exact(len).map_err(|_| too_big)?;
+        (self.rect, self.bins) = (rect, bins);
         // Zeroed on rayon's pool: a 64×64×200-bin tile is 20 MB, and zeroing
         // it on one thread left the other cores idle between units.
         self.data.par_extend(rayon::iter::repeat_n(0.0, len));
