@@ -12,8 +12,7 @@
 //! merging, which the local render overlaps with tracing) and finalisation.
 
 use crate::job::{SampleRange, TileRect, Unit, ValidJob};
-use crate::render::{RenderError, render_unit};
-use rayon::prelude::*;
+use crate::render::{RenderError, trace_units_for_timing};
 use std::time::Instant;
 
 /// Pixels one pilot round traces.
@@ -138,7 +137,7 @@ pub fn estimate_trace(job: &ValidJob, paths: u64) -> Result<TraceEstimate, Rende
     let mut warm_up = None;
     for round in 0..PILOT_MAX_ROUNDS {
         let units = pilot_units(job, round);
-        units.par_iter().try_for_each(|u| render_unit(&job.scene, &job.settings, u).map(drop))?;
+        trace_units_for_timing(&job.scene, &job.settings, &units)?;
         pilot_paths += units.iter().map(|u| u.samples.count).sum::<u64>();
         let elapsed_s = started.elapsed().as_secs_f64();
         warm_up.get_or_insert((pilot_paths, elapsed_s));
@@ -226,5 +225,17 @@ mod tests {
         );
         assert_eq!(human_seconds(42.0), "42.0 s");
         assert_eq!(human_seconds(3.0 * 86400.0), "3.0 days");
+    }
+
+    /// The pilot's tracing checks its units as `render_unit` does: one
+    /// outside the frame is refused, not traced out of bounds.
+    #[test]
+    fn the_pilot_refuses_a_unit_outside_the_frame() {
+        let j = job(16, 12, 4);
+        let mut units = pilot_units(&j, 0);
+        assert_eq!(trace_units_for_timing(&j.scene, &j.settings, &units), Ok(()));
+        units[3].tile.x0 = 16;
+        let err = trace_units_for_timing(&j.scene, &j.settings, &units).expect_err("outside the frame");
+        assert!(matches!(err, RenderError::TileOutsideFrame { .. }), "{err}");
     }
 }

@@ -75,6 +75,47 @@ pub fn render_unit_reusing(
     render_unit_into(scene, settings, unit, Isa::best(), recycled)
 }
 
+/// Traces `units` as [`render_unit`] would, units in parallel, each into a
+/// histogram that is then dropped, with the camera and the deposit kernel
+/// built once for all of them: what the time estimate's pilot times. Its
+/// units are single pixels, and building the kernel (hundreds of `erfc`
+/// calls) and a histogram per unit had cost a third as much as tracing
+/// their paths, so the estimate came out long (README, "How long a job
+/// will take").
+pub fn trace_units_for_timing(scene: &Scene, settings: &RenderSettings, units: &[Unit]) -> Result<(), RenderError> {
+    units.iter().try_for_each(|unit| check_unit(settings, unit))?;
+    let camera = scene.camera(settings.width() as f64 / settings.height() as f64);
+    let kernel = DepositKernel::new(*settings.pulse(), *settings.bins());
+    let pixel_len = settings.bins().count() as usize * 3;
+    let isa = Isa::best();
+    units.par_iter().for_each_init(Vec::new, |px: &mut Vec<f64>, unit| {
+        let tile = unit.tile;
+        for y in tile.y0..tile.y0 + tile.height {
+            for x in tile.x0..tile.x0 + tile.width {
+                px.clear();
+                px.resize(pixel_len, 0.0);
+                isa.run(
+                    #[inline(always)]
+                    || {
+                        std::hint::black_box(trace_pixel(
+                            scene,
+                            &camera,
+                            settings,
+                            unit,
+                            x,
+                            y,
+                            #[inline(always)]
+                            |length_m, radiance| kernel.deposit(arrival_s(length_m), radiance, px),
+                        ))
+                    },
+                );
+                std::hint::black_box(&px);
+            }
+        }
+    });
+    Ok(())
+}
+
 fn render_unit_into(
     scene: &Scene,
     settings: &RenderSettings,
