@@ -75,13 +75,13 @@ pub fn render_unit_reusing(
     render_unit_into(scene, settings, unit, Isa::best(), recycled)
 }
 
-/// Traces `units` as [`render_unit`] would, units in parallel, each into a
-/// histogram that is then dropped, with the camera and the deposit kernel
-/// built once for all of them: what the time estimate's pilot times. Its
-/// units are single pixels, and building the kernel (hundreds of `erfc`
-/// calls) and a histogram per unit had cost a third as much as tracing
-/// their paths, so the estimate came out long (README, "How long a job
-/// will take").
+/// Traces `units` as [`render_unit`] would, units in parallel, each pixel
+/// into one pixel's bins that are then dropped, with the camera and the
+/// deposit kernel built once for all of them: what the time estimate's
+/// pilot times. Its units are single pixels, and building the kernel
+/// (hundreds of `erfc` calls) and a histogram per unit had cost a fifth
+/// (NEE) to a half (brute force) as much as tracing their paths, so the
+/// estimate came out long (README, "How long a job will take").
 pub fn trace_units_for_timing(scene: &Scene, settings: &RenderSettings, units: &[Unit]) -> Result<(), RenderError> {
     units.iter().try_for_each(|unit| check_unit(settings, unit))?;
     let camera = scene.camera(settings.width() as f64 / settings.height() as f64);
