@@ -222,6 +222,8 @@ pub fn render_local(
         drop(sender);
         ingester.join().map_err(|_| anyhow::anyhow!("the ingest thread panicked"))?
     })?;
+    // The histograms kept for reuse go before finalisation needs the memory.
+    drop((recycle, recycled));
     let render_seconds = started.elapsed().as_secs_f64();
     let traced_all = job.is_complete() || kept.volume.as_ref().is_some_and(MergedVolume::holds_all);
     if !traced_all && options.stop.as_ref().is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed)) {
