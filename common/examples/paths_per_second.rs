@@ -3,8 +3,9 @@
 //! Prints one line per repeat and the median, for comparison with the original toy.
 //! `LUX_BENCH_SCENE=FILE.json` traces that scene instead of the gilded room;
 //! `LUX_BENCH_ISA=baseline` runs the tracer's baseline copy where the CPU
-//! would take the AVX2 one (`lux_common::isa`).
-//! Each repeat times tracing (`render_unit` over all 64 × 64 tiles, one unit
+//! would take a wider one (`avx2`, `avx512`: `lux_common::isa`);
+//! `LUX_BENCH_TILE=N` plans tiles of N pixels instead of 64.
+//! Each repeat times tracing (`render_unit` over all the tiles, one unit
 //! per tile) and, separately, the allocation and zeroing of the tiles'
 //! histograms; with `encode` also the chunk encoding a local render does
 //! after each unit, so the fixed per-render costs can be told from per-path ones.
@@ -51,7 +52,6 @@ fn main() {
         Ok(name) => Isa::named(&name).expect("LUX_BENCH_ISA"),
         Err(_) => Isa::best(),
     };
-    // LUX_BENCH_TILE=N: tiles of N pixels instead of the default 64.
     let tile_size = std::env::var("LUX_BENCH_TILE").map_or(64, |t| t.parse().expect("LUX_BENCH_TILE"));
     let units = plan_units(width, height, spp, PlanShape { tile_size, batch_spp: spp });
     let paths = width as f64 * height as f64 * spp as f64;

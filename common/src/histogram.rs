@@ -10,6 +10,9 @@ pub struct HistogramAllocError {
     pub bytes: u64,
 }
 
+/// Histograms of fewer values are zeroed on the calling thread (2 MB).
+const PARALLEL_ZEROING_MIN_VALUES: usize = 1 << 18;
+
 /// Per-pixel time histograms of one tile. Layout is pixel-major with each
 /// pixel's bins contiguous (`[(y·w + x)·bins + k]·3 + channel`), matching the
 /// deposit pattern: one path writes a few neighbouring bins of one pixel.
@@ -61,8 +64,13 @@ impl TileHistogram {
         self.data.try_reserve_exact(len).map_err(|_| too_big)?;
         (self.rect, self.bins) = (rect, bins);
         // Zeroed on rayon's pool: a 64×64×200-bin tile is 20 MB, and zeroing
-        // it on one thread left the other cores idle between units.
-        self.data.par_extend(rayon::iter::repeat_n(0.0, len));
+        // it on one thread left the other cores idle between units. A small
+        // one (the estimate's one-pixel units) is not worth the pool's tasks.
+        if len < PARALLEL_ZEROING_MIN_VALUES {
+            self.data.resize(len, 0.0);
+        } else {
+            self.data.par_extend(rayon::iter::repeat_n(0.0, len));
+        }
         Ok(())
     }
 

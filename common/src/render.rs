@@ -75,45 +75,20 @@ pub fn render_unit_reusing(
     render_unit_into(scene, settings, unit, Isa::best(), recycled)
 }
 
-/// Traces `units` as [`render_unit`] would, units in parallel, each pixel
-/// into one pixel's bins that are then dropped, with the camera and the
-/// deposit kernel built once for all of them: what the time estimate's
-/// pilot times. Its units are single pixels, and building the kernel
+/// Traces `units` as [`render_unit`] does, units in parallel, each thread
+/// into one histogram it reuses, and drops the sums; the deposit kernel is
+/// built once for all of them. What the time estimate's pilot times. Its units are single pixels, and building the kernel
 /// (hundreds of `erfc` calls) and a histogram per unit had cost a fifth
 /// (NEE) to a half (brute force) as much as tracing their paths, so the
 /// estimate came out long (README, "How long a job will take").
 pub fn trace_units_for_timing(scene: &Scene, settings: &RenderSettings, units: &[Unit]) -> Result<(), RenderError> {
-    units.iter().try_for_each(|unit| check_unit(settings, unit))?;
-    let camera = scene.camera(settings.width() as f64 / settings.height() as f64);
     let kernel = DepositKernel::new(*settings.pulse(), *settings.bins());
-    let pixel_len = settings.bins().count() as usize * 3;
     let isa = Isa::best();
-    units.par_iter().for_each_init(Vec::new, |px: &mut Vec<f64>, unit| {
-        let tile = unit.tile;
-        for y in tile.y0..tile.y0 + tile.height {
-            for x in tile.x0..tile.x0 + tile.width {
-                px.clear();
-                px.resize(pixel_len, 0.0);
-                isa.run(
-                    #[inline(always)]
-                    || {
-                        std::hint::black_box(trace_pixel(
-                            scene,
-                            &camera,
-                            settings,
-                            unit,
-                            x,
-                            y,
-                            #[inline(always)]
-                            |length_m, radiance| kernel.deposit(arrival_s(length_m), radiance, px),
-                        ))
-                    },
-                );
-                std::hint::black_box(&px);
-            }
-        }
-    });
-    Ok(())
+    units.par_iter().try_for_each_init(TileHistogram::unallocated, |hist, unit| {
+        let memory = std::mem::replace(hist, TileHistogram::unallocated());
+        *hist = render_unit_with(scene, settings, unit, isa, memory, &kernel)?;
+        Ok(())
+    })
 }
 
 fn render_unit_into(
@@ -121,15 +96,27 @@ fn render_unit_into(
     settings: &RenderSettings,
     unit: &Unit,
     isa: Isa,
+    hist: TileHistogram,
+) -> Result<TileHistogram, RenderError> {
+    // Built once per unit: a few hundred erfc calls.
+    let kernel = DepositKernel::new(*settings.pulse(), *settings.bins());
+    render_unit_with(scene, settings, unit, isa, hist, &kernel)
+}
+
+/// The tracer: `unit` into `hist`'s memory with the deposit kernel of `settings`.
+fn render_unit_with(
+    scene: &Scene,
+    settings: &RenderSettings,
+    unit: &Unit,
+    isa: Isa,
     mut hist: TileHistogram,
+    kernel: &DepositKernel,
 ) -> Result<TileHistogram, RenderError> {
     check_unit(settings, unit)?;
     let tile = unit.tile;
     let camera = scene.camera(settings.width() as f64 / settings.height() as f64);
     hist.reset(tile, settings.bins().count())
         .map_err(|source| RenderError::OutOfMemory { unit: unit.index, source })?;
-    // Built once per unit: a few hundred erfc calls.
-    let kernel = DepositKernel::new(*settings.pulse(), *settings.bins());
     let row_len = tile.width as usize * hist.pixel_stride();
     let stride = hist.pixel_stride();
     let dropped: u64 = hist
