@@ -62,6 +62,7 @@ pub fn trace_path(
     let mut sink = Contributions { deposit, dropped: 0 };
     let estimator = settings.estimator;
     let has_lights = !scene.lights().is_empty();
+    let single_light = scene.lights().len() == 1;
     let connects = estimator.connects_light_vertices() && has_lights;
     // Drawn first, in the stream's best-stratified dimensions after the
     // pixel's; traced when the first vertex that can connect to it is reached.
@@ -120,7 +121,9 @@ pub fn trace_path(
         let point = hit.hit.point;
 
         if estimator.samples_lights() && has_lights && object.material.has_diffuse_lobe() {
-            let choice = scene.pick_light(stream.next_f64());
+            // One light is picked without a draw (a dimension's hashes saved).
+            let pick_u = if single_light { 0.5 } else { stream.next_f64() };
+            let choice = scene.pick_light(pick_u);
             let u = stream.next_2d();
             let Some(choice) = choice else { unreachable!("the scene has lights") };
             let light_index = choice.object;

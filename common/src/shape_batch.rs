@@ -12,6 +12,12 @@
 //! each distance is the same f64 (tests `batch_distances_equal_the_scalar_test`,
 //! `quad_batch_equals_the_scalar_test`).
 //!
+//! Square roots are the second pass's cost, so fewer spheres reach it: the
+//! first pass drops a sphere whose near root is beyond t_max by a test
+//! without one, and the closest hit finishes first the sphere whose root is
+//! bounded nearest, then drops those beyond it the same way (README, "Fewer
+//! square roots in the sphere pass (2026-12-24)").
+//!
 //! The spheres' first pass runs over a fixed number of columns, 8 (the
 //! gilded room's spheres) or 16, and keeps its figures as columns: the loop
 //! then compiles to vector instructions, and as every column is written the
@@ -28,6 +34,23 @@ pub const MAX_SPHERES: usize = crate::aggregate::LINEAR_MAX_PRIMITIVES;
 pub const MAX_QUADS: usize = crate::aggregate::LINEAR_MAX_PRIMITIVES;
 /// Scenes of at most this many spheres take a first pass of this width.
 const HALF_SPHERES: usize = MAX_SPHERES / 2;
+
+/// The first pass drops a sphere whose near root is beyond t_max only when
+/// (b − t_max)² exceeds disc by this fraction of r² + b²: a million times the
+/// relative rounding of those squares, so a sphere at the limit (to a
+/// micrometre at 1 km) is left to the exact root.
+const BEYOND_MARGIN: f64 = 1e-9;
+
+/// From outside a sphere (c > 0) its near root is b − √disc: at or beyond
+/// `t_m` when b − t ≥ 0 and (b − t)² ≥ disc, a test with no square root. It
+/// is kept conservative by [`BEYOND_MARGIN`], so a sphere it keeps is decided
+/// by its exact root and it drops only spheres that root would reject. It
+/// takes most walls out of a shadow ray's second pass.
+#[inline(always)]
+fn near_root_is_beyond(b: f64, disc: f64, r2: f64, t_m: f64) -> bool {
+    let beyond = b - t_m;
+    (beyond >= 0.0) & (beyond * beyond > disc + BEYOND_MARGIN * (r2 + b * b))
+}
 
 /// Columns of up to [`MAX_SPHERES`] spheres, each tagged with its object index.
 #[derive(Debug, Clone, PartialEq)]
@@ -149,7 +172,7 @@ impl SphereBatch {
             let (px, py, pz) = (fx + b * d.x, fy + b * d.y, fz + b * d.z);
             let disc = r2 - (px * px + py * py + pz * pz);
             // `&` and `|`, not `&&` and `||`: no branch in the lanes.
-            let away = (c > 0.0) & ((b <= 0.0) | (b - radius >= t_max_m));
+            let away = (c > 0.0) & ((b <= 0.0) | (b - radius >= t_max_m) | near_root_is_beyond(b, disc, r2, t_max_m));
             (figures.b[i], figures.c[i], figures.disc[i]) = (b, c, disc);
             may_hit[i] = !away & (disc >= 0.0);
         }
@@ -182,12 +205,46 @@ impl SphereBatch {
     fn closest_hit_n<const N: usize>(&self, ray: &Ray, t_max_m: f64) -> Option<BatchHit> {
         let (mut mask, figures) = self.candidates::<N>(ray, t_max_m);
         let mut best = BatchHit { object: u32::MAX, t_m: t_max_m };
+        let mut best_lane = usize::MAX;
+        if mask & mask.wrapping_sub(1) != 0 {
+            // Several candidates. From outside, q lies in [b, 2b], so the near
+            // root c/q is at most c/b: finish first the sphere of the smallest
+            // c/b (compared by cross products, no division), then drop those
+            // whose root is beyond its distance, without their square roots.
+            let mut first = usize::MAX;
+            let mut rest = mask;
+            while rest != 0 {
+                let i = rest.trailing_zeros() as usize;
+                rest &= rest - 1;
+                let (b, c) = (figures.b[i], figures.c[i]);
+                if c > 0.0 && (first == usize::MAX || c * figures.b[first] < figures.c[first] * b) {
+                    first = i;
+                }
+            }
+            if first != usize::MAX {
+                mask &= !(1 << first);
+                let t = figures.root(first, t_max_m);
+                if t < best.t_m {
+                    (best, best_lane) = (BatchHit { object: self.object[first], t_m: t }, first);
+                    let mut rest = mask;
+                    while rest != 0 {
+                        let i = rest.trailing_zeros() as usize;
+                        rest &= rest - 1;
+                        let r2 = self.radius[i] * self.radius[i];
+                        if figures.c[i] > 0.0 && near_root_is_beyond(figures.b[i], figures.disc[i], r2, t) {
+                            mask &= !(1 << i);
+                        }
+                    }
+                }
+            }
+        }
         while mask != 0 {
             let i = mask.trailing_zeros() as usize;
             mask &= mask - 1;
             let t = figures.root(i, t_max_m);
-            if t < best.t_m {
-                best = BatchHit { object: self.object[i], t_m: t };
+            // Ties with a hit go to the earlier sphere, whichever was finished first.
+            if t < best.t_m || (best_lane != usize::MAX && t == best.t_m && i < best_lane) {
+                (best, best_lane) = (BatchHit { object: self.object[i], t_m: t }, i);
             }
         }
         (best.object != u32::MAX).then_some(best)
@@ -383,6 +440,39 @@ mod tests {
         assert!(hits > 10_000, "{hits} hits");
     }
 
+    /// The first pass's test for spheres beyond t_max (no square root) must
+    /// drop none that the scalar test hits: with t_max at each hit's own
+    /// distance and a few ulps either side, every distance is still the
+    /// scalar test's, bit for bit.
+    #[test]
+    fn spheres_at_the_distance_limit_are_left_to_the_exact_root() {
+        let spheres = spheres();
+        let batch = SphereBatch::new(spheres.iter().enumerate().map(|(i, s)| (i as u32, s.clone()))).expect("fits");
+        let mut stream = SampleStream::new(13, 0, 0);
+        let mut limits_at_a_hit = 0;
+        for i in 0..20_000 {
+            let origin = if i % 2 == 0 {
+                (stream.next_3d() - DVec3::splat(0.5)) * DVec3::new(3.0, 2.5, 3.0) + DVec3::new(0.0, 1.2, -1.5)
+            } else {
+                (stream.next_3d() - DVec3::splat(0.5)) * 3000.0
+            };
+            let ray = Ray { origin, dir: square_to_uniform_sphere(stream.next_2d()) };
+            for (k, s) in spheres.iter().enumerate() {
+                let Some(t) = s.hit_distance(&ray, 0.0, f64::INFINITY) else { continue };
+                limits_at_a_hit += 1;
+                for ulps in [-2i64, -1, 0, 1, 2] {
+                    let t_max = f64::from_bits((t.to_bits() as i64 + ulps) as u64);
+                    let got = batch.distance(k, &ray, t_max);
+                    let want = s.hit_distance(&ray, 0.0, t_max).unwrap_or(f64::INFINITY);
+                    assert_eq!(got.to_bits(), want.to_bits(), "ray {i}, sphere {k}, t_max {ulps} ulps from {t}");
+                    let any = batch.any_hit(&ray, t_max, u32::MAX);
+                    assert!(any || want.is_infinite(), "ray {i}: sphere {k} at {want} < {t_max} not found");
+                }
+            }
+        }
+        assert!(limits_at_a_hit > 10_000, "{limits_at_a_hit} hits");
+    }
+
     /// The quads' two passes keep every hit the scalar test finds (and find
     /// no other), including rays along and nearly along a plane.
     #[test]
@@ -454,6 +544,20 @@ mod tests {
         let ray = Ray { origin: DVec3::new(0.0, 1.0, 0.0), dir: DVec3::new(0.0, -1.0, 0.0) };
         assert_eq!(batch.closest_hit(&ray, f64::INFINITY), Some(BatchHit { object: 0, t_m: 3.0 }));
         assert!(!batch.any_hit(&ray, f64::INFINITY, 0), "only the skipped sphere is on the ray");
+    }
+
+    /// Two spheres touching along the ray at t = 1 exactly: the later one
+    /// has the smaller bound c/b and is finished first, but the hit is the
+    /// earlier one's, as in the scalar scan.
+    #[test]
+    fn a_tie_goes_to_the_earlier_sphere_whichever_is_finished_first() {
+        let large = Sphere { center: DVec3::new(0.0, 0.0, -3.0), radius: 2.0 };
+        let small = Sphere { center: DVec3::new(0.0, 0.0, -2.0), radius: 1.0 };
+        let batch = SphereBatch::new([(4, large), (7, small)]).expect("fits");
+        let ray = Ray { origin: DVec3::ZERO, dir: DVec3::new(0.0, 0.0, -1.0) };
+        for t_max in [f64::INFINITY, 1.5] {
+            assert_eq!(batch.closest_hit(&ray, t_max), Some(BatchHit { object: 4, t_m: 1.0 }), "t_max {t_max}");
+        }
     }
 
     #[test]
