@@ -342,16 +342,17 @@ impl Sphere {
     fn sample_toward(&self, reference: DVec3, u: DVec2) -> Option<ShapeSample> {
         let (to_center, dc2, omc) = self.cone_from(reference)?;
         let dc = dc2.sqrt();
-        let frame = Frame::from_normal(to_center / dc);
+        let frame = Frame::from_normal(to_center * (1.0 / dc));
         let local = square_to_uniform_cone(u, omc);
-        let wi = frame.to_world(local).normalize();
+        // Unit to rounding: a unit vector in an orthonormal frame.
+        let wi = frame.to_world(local);
         // Distance to the near intersection along wi: dc·cosθ − sqrt(r² − dc²·sin²θ).
         let cos_theta = local.z;
         let sin2_theta = local.x * local.x + local.y * local.y;
         let disc = (self.radius * self.radius - dc2 * sin2_theta).max(0.0);
         let distance_m = (dc * cos_theta - disc.sqrt()).max(0.0);
         let point = reference + wi * distance_m;
-        let normal = (point - self.center).normalize();
+        let normal = (point - self.center) * (1.0 / self.radius);
         Some(ShapeSample { point, normal, wi, distance_m, pdf: uniform_cone_pdf(omc) })
     }
 
@@ -497,7 +498,7 @@ mod tests {
     }
 
     /// Sampled points lie on the sphere, are visible along wi from the
-    /// reference, and the pdf agrees with `pdf_toward`.
+    /// reference, wi and the normal are unit, and the pdf agrees with `pdf_toward`.
     #[test]
     fn sphere_samples_lie_on_sphere() {
         let shape = light_sphere();
@@ -505,6 +506,9 @@ mod tests {
         for i in 0..10_000 {
             let smp = shape.sample_toward(DVec3::ZERO, SampleStream::new(5, i, 0).next_2d()).expect("outside");
             assert!(((smp.point - s.center).length() - s.radius).abs() < 1e-9);
+            // wi and the normal are built unit, not normalised: a few ulps.
+            assert!((smp.wi.length() - 1.0).abs() < 1e-14, "|wi| = {}", smp.wi.length());
+            assert!((smp.normal.length() - 1.0).abs() < 1e-12, "|n| = {}", smp.normal.length());
             let hit = shape.intersect(&ray(DVec3::ZERO, smp.wi), 0.0, f64::INFINITY).expect("visible");
             assert!((hit.t_m - smp.distance_m).abs() < 1e-6, "{} vs {}", hit.t_m, smp.distance_m);
             assert!((shape.pdf_toward(DVec3::ZERO, smp.wi, &hit) - smp.pdf).abs() < 1e-9 * smp.pdf);

@@ -7,9 +7,11 @@
 //! replaced it (unchanged by the BVH); they changed once since, on purpose,
 //! when the Gaussian deposit moved to tabulated bin weights and Sobol values
 //! to the centres of their 2^-32 intervals (faster; the physics and
-//! estimator tests hold with unchanged tolerances); and NEE's once more when
-//! a scene of one light stopped drawing a number to pick it (2026-12-24:
-//! each later draw one dimension earlier; the same tests and tolerances hold).
+//! estimator tests hold with unchanged tolerances); and NEE's once more on
+//! 2026-12-24, when a scene of one light stopped drawing a number to pick it
+//! (each later draw one dimension earlier) and a sphere light's sampled
+//! direction and normal were built unit instead of normalised (a few ulps);
+//! the same tests and tolerances hold.
 
 use crate::support::{full_frame, settings};
 use lux_common::estimator::Estimator;
@@ -28,7 +30,7 @@ fn digest(estimator: Estimator) -> u64 {
 fn gilded_room_histogram_is_unchanged() {
     assert_eq!(
         [digest(Estimator::Nee), digest(Estimator::Brute)],
-        [10_110_146_032_751_383_456, 11_023_455_567_119_683_231],
+        [858_516_853_616_104_076, 11_023_455_567_119_683_231],
         "the gilded room's render changed"
     );
 }
