@@ -43,14 +43,14 @@ pub fn square_to_concentric_disk(u: DVec2) -> DVec2 {
         return DVec2::ZERO;
     }
     // The map's angle is π/4·ratio with |ratio| ≤ 1; the second wedge is a
-    // quarter turn away, where cos and sin swap.
-    if o.x.abs() > o.y.abs() {
-        let (sin, cos) = sin_cos_quarter(FRAC_PI_4 * (o.y / o.x));
-        DVec2::new(o.x * cos, o.x * sin)
-    } else {
-        let (sin, cos) = sin_cos_quarter(FRAC_PI_4 * (o.x / o.y));
-        DVec2::new(o.y * sin, o.y * cos)
-    }
+    // quarter turn away, where cos and sin swap. The wedges share one
+    // evaluation, chosen by selects: a branch between them went either way
+    // at random, so it was mispredicted half the time.
+    let x_major = o.x.abs() > o.y.abs();
+    let (major, minor) = if x_major { (o.x, o.y) } else { (o.y, o.x) };
+    let (sin, cos) = sin_cos_quarter(FRAC_PI_4 * (minor / major));
+    let (along, across) = (major * cos, major * sin);
+    if x_major { DVec2::new(along, across) } else { DVec2::new(across, along) }
 }
 
 /// sin and cos of |x| ≤ π/4 by their Taylor series to x¹⁷ and x¹⁶: the
