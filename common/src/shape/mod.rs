@@ -231,6 +231,7 @@ impl Shape {
     }
 
     /// A point uniformly by area over the whole shape (a light path's start).
+    #[inline(always)] // in the wider copies of the tracer's loop (crate::isa)
     pub fn sample_area(&self, u: DVec2) -> AreaSample {
         let (point, normal) = match self {
             Shape::Sphere(s) => {
@@ -326,6 +327,7 @@ impl Sphere {
         })
     }
 
+    #[inline(always)] // in the wider copies of the tracer's loop (crate::isa)
     fn cone_from(&self, reference: DVec3) -> Option<(DVec3, f64, f64)> {
         let to_center = self.center - reference;
         let dc2 = to_center.length_squared();
@@ -339,6 +341,7 @@ impl Sphere {
         Some((to_center, dc2, one_minus_cos_max))
     }
 
+    #[inline(always)] // in the wider copies of the tracer's loop (crate::isa)
     fn sample_toward(&self, reference: DVec3, u: DVec2) -> Option<ShapeSample> {
         let (to_center, dc2, omc) = self.cone_from(reference)?;
         let dc = dc2.sqrt();
@@ -356,6 +359,7 @@ impl Sphere {
         Some(ShapeSample { point, normal, wi, distance_m, pdf: uniform_cone_pdf(omc) })
     }
 
+    #[inline(always)] // in the wider copies of the tracer's loop (crate::isa)
     fn pdf_toward(&self, reference: DVec3) -> f64 {
         self.cone_from(reference).map_or(0.0, |(_, _, omc)| uniform_cone_pdf(omc))
     }

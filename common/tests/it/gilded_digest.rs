@@ -2,7 +2,7 @@
 //!
 //! The acceleration structure must change no path: the closest hit is the
 //! closest hit and the shadow test the shadow test. A digest of every f64 of
-//! a small render (both estimators, Sobol) pins the output, so any change to
+//! a small render (each estimator, Sobol) pins the output, so any change to
 //! it is deliberate. The digests were first the linear scan's before the BVH
 //! replaced it (unchanged by the BVH); they changed once since, on purpose,
 //! when the Gaussian deposit moved to tabulated bin weights and Sobol values
@@ -11,7 +11,9 @@
 //! 2026-12-24, when a scene of one light stopped drawing a number to pick it
 //! (each later draw one dimension earlier) and a sphere light's sampled
 //! direction and normal were built unit instead of normalised (a few ulps);
-//! the same tests and tolerances hold.
+//! the same tests and tolerances hold. Connect's was added later that day,
+//! from the build before its light vertex was compiled into the wider
+//! copies of the tracer (the same bits before and after).
 
 use crate::support::{full_frame, settings};
 use lux_common::estimator::Estimator;
@@ -29,8 +31,8 @@ fn digest(estimator: Estimator) -> u64 {
 #[test]
 fn gilded_room_histogram_is_unchanged() {
     assert_eq!(
-        [digest(Estimator::Nee), digest(Estimator::Brute)],
-        [858_516_853_616_104_076, 11_023_455_567_119_683_231],
+        [digest(Estimator::Nee), digest(Estimator::Brute), digest(Estimator::Connect)],
+        [858_516_853_616_104_076, 11_023_455_567_119_683_231, 4_054_950_862_092_228_227],
         "the gilded room's render changed"
     );
 }
