@@ -1,7 +1,7 @@
 //! Camera paths per second for the default scene (640 × 480 × 200 bins unless told):
 //! `cargo run --release -p lux-common --example paths_per_second -- [brute|nee|connect] [SPP] [REPEATS] [sobol|independent] [WIDTH HEIGHT] [encode]`.
 //! Prints one line per repeat and the median, for comparison with the original toy.
-//! `LUX_BENCH_SCENE=FILE.json` traces that scene instead of the gilded room;
+//! `LUX_BENCH_SCENE=FILE` (.json or Mitsuba .xml, meshes beside it) traces that scene instead of the gilded room;
 //! `LUX_BENCH_ISA=baseline` runs the tracer's baseline copy where the CPU
 //! would take a wider one (`avx2`, `avx512`: `lux_common::isa`);
 //! `LUX_BENCH_TILE=N` plans tiles of N pixels instead of 64.
@@ -40,11 +40,14 @@ fn main() {
     let settings = RenderSettingsSpec { width, height, spp, estimator, sampler, ..Default::default() }
         .validate()
         .expect("valid settings");
-    // LUX_BENCH_SCENE=FILE.json: another scene (e.g. the mitransient benchmark's room.json).
+    // LUX_BENCH_SCENE=FILE: another scene (e.g. the mitransient benchmark's
+    // room.json, or scenes/cornell-box.json with its meshes), loaded as
+    // `lux render --scene` loads it.
     let scene = match std::env::var_os("LUX_BENCH_SCENE") {
         Some(path) => {
-            let text = std::fs::read_to_string(&path).expect("scene file readable");
-            lux_common::scene::SceneSpec::parse(&text).expect("valid scene")
+            let loaded = lux_common::scene_file::load(std::path::Path::new(&path), &Default::default())
+                .unwrap_or_else(|e| panic!("LUX_BENCH_SCENE: {e}"));
+            loaded.scene.validate_with(&loaded.assets()).expect("a loaded scene is valid")
         }
         None => Scene::gilded_room(),
     };

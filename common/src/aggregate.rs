@@ -9,6 +9,7 @@
 //! the scan batched its spheres and quads in [`crate::shape_batch`]).
 
 use crate::bvh::{Bvh, PrimitiveRef};
+use crate::isa::Isa;
 use crate::mesh::TriangleRay;
 use crate::ray::Ray;
 use crate::shape::Shape;
@@ -43,6 +44,8 @@ pub struct Aggregate {
     quads: QuadBatch,
     /// ... and the other objects (disks, meshes), tested one by one.
     others: Vec<u32>,
+    /// What the BVH's traversal runs as: the widest instruction set the CPU has.
+    isa: Isa,
 }
 
 impl Aggregate {
@@ -73,7 +76,14 @@ impl Aggregate {
         let quads = QuadBatch::new(scanned.clone().filter_map(quad_of)).expect("a scanned scene has few quads");
         let others =
             scanned.filter(|&o| !matches!(shapes[o], Shape::Sphere(_) | Shape::Quad(_))).map(|o| o as u32).collect();
-        Aggregate { bvh: Bvh::build(primitives), shapes, linear, has_triangles, spheres, quads, others }
+        let isa = Isa::best();
+        Aggregate { bvh: Bvh::build(primitives), shapes, linear, has_triangles, spheres, quads, others, isa }
+    }
+
+    /// The same aggregate with its BVH traversed as `isa` (tests compare the copies).
+    pub fn with_traversal_isa(mut self, isa: Isa) -> Aggregate {
+        self.isa = isa;
+        self
     }
 
     /// Whether [`Aggregate::closest_hit`] scans (few primitives) rather than traverses.
@@ -106,26 +116,50 @@ impl Aggregate {
     }
 
     /// The BVH's answer, whatever the scene's size (for tests and benchmarks).
+    /// The traversal and the primitives' tests run as one function compiled
+    /// for the widest instruction set ([`Isa::run_apart`]); the tracer's
+    /// loop calls it out of line, as it did before, when it ran as the
+    /// baseline with a call per primitive tested.
     pub fn closest_hit_bvh(&self, ray: &Ray, t_max_m: f64) -> Option<PrimitiveHit> {
-        let tri = self.triangle_ray(ray);
-        self.bvh
-            .traverse(ray, t_max_m, false, |p, t_max| {
-                self.shapes[p.object as usize].hit_primitive(p.index, ray, &tri, 0.0, t_max)
-            })
-            .map(|(p, t_m)| PrimitiveHit { object: p.object, primitive: p.index, t_m })
+        self.isa.run_apart(
+            #[inline(always)]
+            || {
+                let tri = self.triangle_ray(ray);
+                self.bvh
+                    .traverse(
+                        ray,
+                        t_max_m,
+                        false,
+                        #[inline(always)]
+                        |p, t_max| self.shapes[p.object as usize].hit_primitive_inlined(p.index, ray, &tri, 0.0, t_max),
+                    )
+                    .map(|(p, t_m)| PrimitiveHit { object: p.object, primitive: p.index, t_m })
+            },
+        )
     }
 
-    /// The BVH's any-hit answer, whatever the scene's size.
+    /// The BVH's any-hit answer, whatever the scene's size (as [`Aggregate::closest_hit_bvh`]).
     pub fn any_hit_bvh(&self, ray: &Ray, t_max_m: f64, skip: u32) -> bool {
-        let tri = self.triangle_ray(ray);
-        self.bvh
-            .traverse(ray, t_max_m, true, |p, t_max| {
-                if p.object == skip {
-                    return None;
-                }
-                self.shapes[p.object as usize].hit_primitive(p.index, ray, &tri, 0.0, t_max)
-            })
-            .is_some()
+        self.isa.run_apart(
+            #[inline(always)]
+            || {
+                let tri = self.triangle_ray(ray);
+                self.bvh
+                    .traverse(
+                        ray,
+                        t_max_m,
+                        true,
+                        #[inline(always)]
+                        |p, t_max| {
+                            if p.object == skip {
+                                return None;
+                            }
+                            self.shapes[p.object as usize].hit_primitive_inlined(p.index, ray, &tri, 0.0, t_max)
+                        },
+                    )
+                    .is_some()
+            },
+        )
     }
 
     /// A small scene's closest hit: the spheres at once, the quads at once,

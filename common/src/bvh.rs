@@ -134,7 +134,7 @@ impl Bvh {
     /// Visits the leaves the ray may reach within (0, t_max_m), nearest
     /// first; `test` answers a primitive's hit distance below the current
     /// bound. With `any`, stops at the first hit. Returns the nearest hit.
-    #[inline]
+    #[inline(always)] // in `Aggregate`'s copies of the traversal (crate::isa::Isa::run_apart)
     pub fn traverse(
         &self,
         ray: &Ray,
@@ -193,7 +193,7 @@ impl Bvh {
 /// magnitudes (not of the distance), so a box nearer than `t_max` by less
 /// than that could still hold a hit below `t_max`: each slab is widened by
 /// `BOX_SLACK` × those magnitudes, in distance, so no such box is culled.
-#[inline]
+#[inline(always)]
 fn hits_box(node: &Node, origin: DVec3, inv: DVec3, t_max: f64) -> bool {
     let mut t0 = 0.0f64;
     let mut t1 = t_max;

@@ -159,14 +159,7 @@ pub fn trace_path(
         let connected =
             connects && medium_ior == 1.0 && depth + 2 <= settings.max_depth && object.material.has_diffuse_lobe();
         if connected {
-            // Traced at the first vertex that connects, kept for the others.
-            // A match, not `get_or_insert_with`: that closure was compiled
-            // out of line, so the light vertex ran as the baseline copy.
-            let lv = match (light_vertex, light_sample) {
-                (Some(traced), _) => traced,
-                (None, Some(u)) => *light_vertex.insert(trace_light_vertex(scene, u)),
-                (None, None) => None,
-            };
+            let lv = light_sample.and_then(|u| *light_vertex.get_or_insert_with(|| trace_light_vertex(scene, u)));
             if let Some(lv) = lv {
                 if let Some(c) = connect(scene, &sp, &object.material, point, hit.hit.normal, &lv) {
                     sink.emit(length_m + c.distance_m + lv.light_distance_m, beta * c.contribution);

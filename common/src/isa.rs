@@ -16,6 +16,12 @@
 //! it on the machine it runs on, and the digest tests pin the baseline's
 //! results.
 //!
+//! [`Isa::run_apart`] compiles a part the loop calls out of line (the BVH's
+//! traversal, [`crate::aggregate::Aggregate`]) as a function of its own per
+//! instruction set: inlined into the loop it had made the gilded room's
+//! tracing slower (README, "The BVH's traversal in the wider copies of the
+//! tracer").
+//!
 //! This file holds the workspace's only `unsafe`: calling a wider copy,
 //! which is sound only on a CPU that has its features, and an [`Isa::Avx2`]
 //! or [`Isa::Avx512`] is only made after checking them.
@@ -37,6 +43,13 @@ pub enum Isa {
         /// Private: only [`Isa::avx512`] makes one, after checking the CPU.
         _checked: Checked,
     },
+}
+
+/// The baseline: what an empty aggregate (`Default`) traverses with.
+impl Default for Isa {
+    fn default() -> Isa {
+        Isa::Baseline
+    }
 }
 
 /// Proof that the running CPU was checked for the features of its copy.
@@ -122,6 +135,57 @@ impl Isa {
             }
         }
     }
+}
+
+impl Isa {
+    /// Runs `f` compiled for this instruction set as a function of its own,
+    /// never inlined into the caller: for a part of the tracer that the
+    /// loop's copies call out of line (the BVH's traversal), so that part
+    /// runs with the wide instructions too without growing the loop (README,
+    /// "The BVH's traversal in the wider copies of the tracer").
+    #[inline(always)]
+    pub fn run_apart<R>(self, f: impl FnOnce() -> R) -> R {
+        match self {
+            Isa::Baseline => run_baseline_apart(f),
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2 { .. } => {
+                #[allow(unsafe_code)]
+                // SAFETY: as in `Isa::run`: an `Isa::Avx2` exists only where
+                // the CPU has the features `run_avx2_apart` enables.
+                unsafe {
+                    run_avx2_apart(f)
+                }
+            }
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512 { .. } => {
+                #[allow(unsafe_code)]
+                // SAFETY: as in `Isa::run`: an `Isa::Avx512` exists only
+                // where the CPU has the features `run_avx512_apart` enables.
+                unsafe {
+                    run_avx512_apart(f)
+                }
+            }
+        }
+    }
+}
+
+#[inline(never)]
+fn run_baseline_apart<R>(f: impl FnOnce() -> R) -> R {
+    f()
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx,avx2,fma")]
+#[inline(never)]
+fn run_avx2_apart<R>(f: impl FnOnce() -> R) -> R {
+    f()
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx,avx2,fma,avx512f,avx512vl,avx512dq,avx512bw,avx512cd")]
+#[inline(never)]
+fn run_avx512_apart<R>(f: impl FnOnce() -> R) -> R {
+    f()
 }
 
 #[cfg(target_arch = "x86_64")]

@@ -178,13 +178,13 @@ impl Mesh {
     }
 
     /// The three corners of triangle `index`.
-    #[inline]
+    #[inline(always)] // in the BVH's traversal (crate::isa::Isa::run_apart)
     pub fn corners(&self, index: u32) -> [DVec3; 3] {
         self.triangles[index as usize].map(|i| self.positions[i as usize])
     }
 
     /// Distance to triangle `index` along the ray, in (t_min_m, t_max_m).
-    #[inline]
+    #[inline(always)] // in the BVH's traversal (crate::isa::Isa::run_apart)
     pub fn hit_distance(&self, index: u32, ray: &TriangleRay, t_min_m: f64, t_max_m: f64) -> Option<f64> {
         let [a, b, c] = self.corners(index);
         ray.hit(a, b, c, t_min_m, t_max_m).map(|h| h.t_m)

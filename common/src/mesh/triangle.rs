@@ -60,7 +60,7 @@ impl TriangleRay {
     }
 
     /// The hit of triangle (a, b, c) with t in (t_min_m, t_max_m), either side.
-    #[inline]
+    #[inline(always)] // in the BVH's traversal (crate::isa::Isa::run_apart)
     pub fn hit(&self, a: DVec3, b: DVec3, c: DVec3, t_min_m: f64, t_max_m: f64) -> Option<TriangleHit> {
         let (kx, ky, kz) = (self.kx, self.ky, self.kz);
         let a = a - self.origin;

@@ -163,8 +163,24 @@ impl Shape {
 
     /// Distance to primitive `index` with `t_min_m < t < t_max_m`; `tri` is
     /// `ray` prepared for triangle tests.
-    #[inline]
+    /// Out of line, as the compiler had chosen for the tracer's loop (which
+    /// calls it for a scanned scene's disks and meshes).
+    #[inline(never)]
     pub fn hit_primitive(&self, index: u32, ray: &Ray, tri: &TriangleRay, t_min_m: f64, t_max_m: f64) -> Option<f64> {
+        self.hit_primitive_inlined(index, ray, tri, t_min_m, t_max_m)
+    }
+
+    /// [`Shape::hit_primitive`], always inlined: the BVH's traversal holds it
+    /// (its primitives' tests had been a call each).
+    #[inline(always)]
+    pub fn hit_primitive_inlined(
+        &self,
+        index: u32,
+        ray: &Ray,
+        tri: &TriangleRay,
+        t_min_m: f64,
+        t_max_m: f64,
+    ) -> Option<f64> {
         match self {
             Shape::Sphere(s) => s.hit_distance(ray, t_min_m, t_max_m),
             Shape::Quad(q) => q.hit_distance(ray, t_min_m, t_max_m),
@@ -231,7 +247,6 @@ impl Shape {
     }
 
     /// A point uniformly by area over the whole shape (a light path's start).
-    #[inline(always)] // in the wider copies of the tracer's loop (crate::isa)
     pub fn sample_area(&self, u: DVec2) -> AreaSample {
         let (point, normal) = match self {
             Shape::Sphere(s) => {
@@ -327,7 +342,6 @@ impl Sphere {
         })
     }
 
-    #[inline(always)] // in the wider copies of the tracer's loop (crate::isa)
     fn cone_from(&self, reference: DVec3) -> Option<(DVec3, f64, f64)> {
         let to_center = self.center - reference;
         let dc2 = to_center.length_squared();
@@ -341,7 +355,6 @@ impl Sphere {
         Some((to_center, dc2, one_minus_cos_max))
     }
 
-    #[inline(always)] // in the wider copies of the tracer's loop (crate::isa)
     fn sample_toward(&self, reference: DVec3, u: DVec2) -> Option<ShapeSample> {
         let (to_center, dc2, omc) = self.cone_from(reference)?;
         let dc = dc2.sqrt();
@@ -359,7 +372,6 @@ impl Sphere {
         Some(ShapeSample { point, normal, wi, distance_m, pdf: uniform_cone_pdf(omc) })
     }
 
-    #[inline(always)] // in the wider copies of the tracer's loop (crate::isa)
     fn pdf_toward(&self, reference: DVec3) -> f64 {
         self.cone_from(reference).map_or(0.0, |(_, _, omc)| uniform_cone_pdf(omc))
     }

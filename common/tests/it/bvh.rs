@@ -3,6 +3,7 @@
 use crate::support::{MapAssets, scenes_dir};
 use crate::terrain::{large_scene_json, terrain_ply};
 use glam::DVec3;
+use lux_common::isa::Isa;
 use lux_common::ray::Ray;
 use lux_common::sampler::SampleStream;
 use lux_common::sampling::square_to_uniform_sphere;
@@ -86,4 +87,42 @@ fn bvh_equals_linear_scan_in_the_large_mesh_scene() {
     let lux_common::shape::Shape::Mesh(mesh) = &scene.objects()[0].shape else { panic!("a mesh") };
     assert_eq!(mesh.triangle_count(), 1_002_528);
     agree(&scene, 300, DVec3::new(-1.0, -0.2, -1.0), DVec3::new(1.0, 1.2, 2.2), 20);
+}
+
+/// The traversal runs as its own function for the widest instruction set
+/// (`Isa::run_apart`): every copy this CPU has answers as the baseline's,
+/// bit for bit, hit and distance, on the Cornell box's meshes.
+#[test]
+fn every_copy_of_the_traversal_answers_as_the_baseline() {
+    let loaded = load(&scenes_dir().join("cornell-box.xml"), &BTreeMap::new()).expect("shipped scene loads");
+    let scene = loaded.scene.validate_with(&loaded.assets()).expect("valid");
+    assert!(!scene.aggregate().scans(), "the Cornell box is traversed");
+    let baseline = scene.aggregate().clone().with_traversal_isa(Isa::Baseline);
+    let wider: Vec<Isa> = [Isa::avx2(), Isa::avx512()].into_iter().flatten().collect();
+    if wider.is_empty() {
+        eprintln!("this CPU has no AVX2 and FMA: one copy of the traversal, nothing to compare");
+        return;
+    }
+    let (lo, hi) = (DVec3::splat(-1.0), DVec3::new(1.0, 1.0, 3.9));
+    let mut hits = 0;
+    for isa in wider {
+        let wide = scene.aggregate().clone().with_traversal_isa(isa);
+        for i in 0..5_000u64 {
+            let mut s = SampleStream::new(78, i, 0);
+            let (u, w) = (s.next_2d(), s.next_f64());
+            let ray =
+                Ray { origin: lo + (hi - lo) * DVec3::new(u.x, u.y, w), dir: square_to_uniform_sphere(s.next_2d()) };
+            let want = baseline.closest_hit_bvh(&ray, f64::INFINITY);
+            hits += u64::from(want.is_some());
+            assert_eq!(wide.closest_hit_bvh(&ray, f64::INFINITY), want, "{}: ray {i}", isa.name());
+            let t_max = s.next_f64() * 2.0;
+            assert_eq!(
+                wide.any_hit_bvh(&ray, t_max, 0),
+                baseline.any_hit_bvh(&ray, t_max, 0),
+                "{}: ray {i}",
+                isa.name()
+            );
+        }
+    }
+    assert!(hits > 1_000, "only {hits} hits");
 }
