@@ -116,48 +116,40 @@ impl Aggregate {
     }
 
     /// The BVH's answer, whatever the scene's size (for tests and benchmarks).
-    /// The traversal and the primitives' tests run as one function compiled
-    /// for the widest instruction set ([`Isa::run_apart`]); the tracer's
-    /// loop calls it out of line, as it did before, when it ran as the
-    /// baseline with a call per primitive tested.
     pub fn closest_hit_bvh(&self, ray: &Ray, t_max_m: f64) -> Option<PrimitiveHit> {
-        self.isa.run_apart(
-            #[inline(always)]
-            || {
-                let tri = self.triangle_ray(ray);
-                self.bvh
-                    .traverse(
-                        ray,
-                        t_max_m,
-                        false,
-                        #[inline(always)]
-                        |p, t_max| self.shapes[p.object as usize].hit_primitive_inlined(p.index, ray, &tri, 0.0, t_max),
-                    )
-                    .map(|(p, t_m)| PrimitiveHit { object: p.object, primitive: p.index, t_m })
-            },
-        )
+        self.traverse(ray, t_max_m, false, u32::MAX).map(|(p, t_m)| PrimitiveHit {
+            object: p.object,
+            primitive: p.index,
+            t_m,
+        })
     }
 
-    /// The BVH's any-hit answer, whatever the scene's size (as [`Aggregate::closest_hit_bvh`]).
+    /// The BVH's any-hit answer, whatever the scene's size.
     pub fn any_hit_bvh(&self, ray: &Ray, t_max_m: f64, skip: u32) -> bool {
+        self.traverse(ray, t_max_m, true, skip).is_some()
+    }
+
+    /// The BVH's traversal, object `skip`'s primitives left out, as one
+    /// function compiled for the widest instruction set with the primitives'
+    /// tests inlined ([`Isa::run_apart`]). The tracer's loop calls it out of
+    /// line, as it did when it ran as the baseline with a call per primitive.
+    fn traverse(&self, ray: &Ray, t_max_m: f64, any: bool, skip: u32) -> Option<(PrimitiveRef, f64)> {
         self.isa.run_apart(
             #[inline(always)]
             || {
                 let tri = self.triangle_ray(ray);
-                self.bvh
-                    .traverse(
-                        ray,
-                        t_max_m,
-                        true,
-                        #[inline(always)]
-                        |p, t_max| {
-                            if p.object == skip {
-                                return None;
-                            }
-                            self.shapes[p.object as usize].hit_primitive_inlined(p.index, ray, &tri, 0.0, t_max)
-                        },
-                    )
-                    .is_some()
+                self.bvh.traverse(
+                    ray,
+                    t_max_m,
+                    any,
+                    #[inline(always)]
+                    |p, t_max| {
+                        if p.object == skip {
+                            return None;
+                        }
+                        self.shapes[p.object as usize].hit_primitive_inlined(p.index, ray, &tri, 0.0, t_max)
+                    },
+                )
             },
         )
     }

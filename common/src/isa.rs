@@ -108,6 +108,18 @@ impl Isa {
         }
     }
 
+    /// Runs `f` compiled for this instruction set as a function of its own,
+    /// never inlined into the caller: for a part of the tracer that the
+    /// loop's copies call out of line (the BVH's traversal), so that part
+    /// runs with the wide instructions too without growing the loop (README,
+    /// "The BVH's traversal in the wider copies of the tracer"). This
+    /// function is baseline code, so [`Isa::run`]'s wider copy cannot be
+    /// inlined into it and stays a function of its own, holding `f`.
+    #[inline(never)]
+    pub fn run_apart<R>(self, f: impl FnOnce() -> R) -> R {
+        self.run(f)
+    }
+
     /// Runs `f` compiled for this instruction set. `f` and what it inlines
     /// (the tracer's hot functions are `#[inline(always)]` for this) take
     /// the instruction set; calls it does not inline run as the baseline.
@@ -135,57 +147,6 @@ impl Isa {
             }
         }
     }
-}
-
-impl Isa {
-    /// Runs `f` compiled for this instruction set as a function of its own,
-    /// never inlined into the caller: for a part of the tracer that the
-    /// loop's copies call out of line (the BVH's traversal), so that part
-    /// runs with the wide instructions too without growing the loop (README,
-    /// "The BVH's traversal in the wider copies of the tracer").
-    #[inline(always)]
-    pub fn run_apart<R>(self, f: impl FnOnce() -> R) -> R {
-        match self {
-            Isa::Baseline => run_baseline_apart(f),
-            #[cfg(target_arch = "x86_64")]
-            Isa::Avx2 { .. } => {
-                #[allow(unsafe_code)]
-                // SAFETY: as in `Isa::run`: an `Isa::Avx2` exists only where
-                // the CPU has the features `run_avx2_apart` enables.
-                unsafe {
-                    run_avx2_apart(f)
-                }
-            }
-            #[cfg(target_arch = "x86_64")]
-            Isa::Avx512 { .. } => {
-                #[allow(unsafe_code)]
-                // SAFETY: as in `Isa::run`: an `Isa::Avx512` exists only
-                // where the CPU has the features `run_avx512_apart` enables.
-                unsafe {
-                    run_avx512_apart(f)
-                }
-            }
-        }
-    }
-}
-
-#[inline(never)]
-fn run_baseline_apart<R>(f: impl FnOnce() -> R) -> R {
-    f()
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx,avx2,fma")]
-#[inline(never)]
-fn run_avx2_apart<R>(f: impl FnOnce() -> R) -> R {
-    f()
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx,avx2,fma,avx512f,avx512vl,avx512dq,avx512bw,avx512cd")]
-#[inline(never)]
-fn run_avx512_apart<R>(f: impl FnOnce() -> R) -> R {
-    f()
 }
 
 #[cfg(target_arch = "x86_64")]
