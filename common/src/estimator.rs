@@ -76,4 +76,9 @@ pub struct PathSettings {
     pub max_depth: u32,
     /// Russian roulette applies to continuations after bounce k for k greater than this.
     pub russian_roulette_after: u32,
+    /// Optical length, metres, past which no light reaches the time window:
+    /// a path that has travelled farther is ended, since every later
+    /// contribution would arrive after the window's end (and the pulse's
+    /// tail). Infinite where time does not matter (the steady-state reference).
+    pub horizon_m: f64,
 }

@@ -4,7 +4,9 @@
 //! calls `deposit(optical_length_m, radiance)`, where the length runs from the
 //! pinhole to the emitter surface (the camera segment included, each segment
 //! times the refractive index it travels through). The caller turns lengths
-//! into arrival times and bins; the integrator knows nothing about time bins.
+//! into arrival times and bins; the integrator knows nothing about time bins
+//! but their horizon (`PathSettings::horizon_m`): the optical length past
+//! which nothing it could deposit reaches the window, where the path ends.
 
 use crate::estimator::PathSettings;
 use crate::light_path::{LightPathSample, LightVertex, area_pdf, connection_pdf, power_heuristic3, trace_light_vertex};
@@ -90,6 +92,9 @@ pub fn trace_path(
             break; // no environment light
         };
         length_m += hit.hit.t_m * medium_ior;
+        if length_m > settings.horizon_m {
+            break; // all its later light would arrive after the window
+        }
         let object = &scene.objects()[hit.object as usize];
 
         if let Material::Emitter { radiance } = object.material {
@@ -130,7 +135,8 @@ pub fn trace_path(
             let light = &scene.objects()[light_index as usize];
             if let (Material::Emitter { radiance }, Some(ls)) = (&light.material, light.shape.sample_toward(point, u)) {
                 let eval = object.material.eval(&sp, ls.wi);
-                if eval.pdf > 0.0 && ls.normal.dot(ls.wi) < 0.0 {
+                let nee_length_m = length_m + ls.distance_m * medium_ior;
+                if eval.pdf > 0.0 && ls.normal.dot(ls.wi) < 0.0 && !(nee_length_m > settings.horizon_m) {
                     let shadow = Ray::spawn(point, hit.hit.normal, ls.wi);
                     // A mesh light may hide its own sampled point: test it
                     // too, stopping just short of that point.
@@ -149,7 +155,7 @@ pub fn trace_path(
                             arrival_area_pdf,
                         );
                         let weight = power_heuristic3(pdf_light, eval.pdf, pdf_connection) / pdf_light;
-                        sink.emit(length_m + ls.distance_m * medium_ior, beta * eval.f_cos * *radiance * weight);
+                        sink.emit(nee_length_m, beta * eval.f_cos * *radiance * weight);
                     }
                 }
             }
@@ -161,7 +167,8 @@ pub fn trace_path(
         if connected {
             let lv = light_sample.and_then(|u| *light_vertex.get_or_insert_with(|| trace_light_vertex(scene, u)));
             if let Some(lv) = lv {
-                if let Some(c) = connect(scene, &sp, &object.material, point, hit.hit.normal, &lv) {
+                let reach_m = settings.horizon_m - length_m - lv.light_distance_m;
+                if let Some(c) = connect(scene, &sp, &object.material, point, hit.hit.normal, &lv, reach_m) {
                     sink.emit(length_m + c.distance_m + lv.light_distance_m, beta * c.contribution);
                 }
             }
@@ -213,6 +220,8 @@ struct Connection {
 /// shading `sp`, material `material`) to the light vertex `lv`: both BSDFs,
 /// the geometry between them, visibility, and the weight of the connection
 /// against next-event estimation and the BSDF sample at the light vertex.
+/// `None` as well when the vertices are farther apart than `reach_m` (the
+/// connection's light would arrive after the window).
 #[inline(always)] // in the wider copies of the tracer's loop (crate::isa)
 fn connect(
     scene: &Scene,
@@ -221,10 +230,11 @@ fn connect(
     point: DVec3,
     normal: DVec3,
     lv: &LightVertex,
+    reach_m: f64,
 ) -> Option<Connection> {
     let to_z = lv.point - point;
     let distance_m = to_z.length();
-    if !(distance_m > 0.0) {
+    if !(distance_m > 0.0) || distance_m > reach_m {
         return None;
     }
     let wi = to_z / distance_m;

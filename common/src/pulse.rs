@@ -31,6 +31,12 @@ impl TimeBins {
         self.count
     }
 
+    /// The window's end: the end of its last bin.
+    #[inline]
+    pub fn end_s(&self) -> f64 {
+        self.edge_s(self.count)
+    }
+
     /// Start time of bin k (k may equal `count` for the window's end).
     #[inline]
     pub fn edge_s(&self, k: u32) -> f64 {
@@ -69,6 +75,16 @@ impl Pulse {
             Pulse::Delta => 0.0,
             Pulse::Gaussian { sigma_s } => -GAUSSIAN_WINDOW_SIGMAS * sigma_s,
             Pulse::Box { width_s } => -0.5 * width_s,
+        }
+    }
+
+    /// Latest delay, relative to a path's arrival, at which `spread`
+    /// deposits anything (≥ 0): the right edge of its window.
+    pub fn lag_s(&self) -> f64 {
+        match *self {
+            Pulse::Delta => 0.0,
+            Pulse::Gaussian { sigma_s } => GAUSSIAN_WINDOW_SIGMAS * sigma_s,
+            Pulse::Box { width_s } => 0.5 * width_s,
         }
     }
 

@@ -1,6 +1,7 @@
 //! Rendering one unit: every pixel of a tile, a range of samples each, on all cores.
 
 use crate::camera::Camera;
+use crate::estimator::PathSettings;
 use crate::filter::PixelFilter;
 use crate::histogram::TileHistogram;
 use crate::integrator::trace_path;
@@ -133,6 +134,7 @@ fn render_unit_with(
                             scene,
                             &camera,
                             settings,
+                            settings.path(),
                             unit,
                             tile.x0 + col as u32,
                             tile.y0 + row as u32,
@@ -157,9 +159,12 @@ pub fn render_unit_steady(scene: &Scene, settings: &RenderSettings, unit: &Unit)
     let tile = unit.tile;
     let camera = scene.camera(settings.width() as f64 / settings.height() as f64);
     let mut out = vec![[0.0; 3]; tile.pixel_count()];
+    // Every path to its end: light after the window counts here.
+    let path = PathSettings { horizon_m: f64::INFINITY, ..*settings.path() };
     out.par_chunks_mut(tile.width as usize).enumerate().for_each(|(row, data)| {
         for (col, px) in data.iter_mut().enumerate() {
-            trace_pixel(scene, &camera, settings, unit, tile.x0 + col as u32, tile.y0 + row as u32, |_, radiance| {
+            let (x, y) = (tile.x0 + col as u32, tile.y0 + row as u32);
+            trace_pixel(scene, &camera, settings, &path, unit, x, y, |_, radiance| {
                 px[0] += radiance.x;
                 px[1] += radiance.y;
                 px[2] += radiance.z;
@@ -169,12 +174,15 @@ pub fn render_unit_steady(scene: &Scene, settings: &RenderSettings, unit: &Unit)
     Ok(out)
 }
 
-/// All of the unit's samples of frame pixel (x, y); returns the dropped count.
+/// All of the unit's samples of frame pixel (x, y), their paths bounded by
+/// `path`; returns the dropped count.
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 fn trace_pixel(
     scene: &Scene,
     camera: &Camera,
     settings: &RenderSettings,
+    path: &PathSettings,
     unit: &Unit,
     x: u32,
     y: u32,
@@ -199,7 +207,7 @@ fn trace_pixel(
             scene,
             ray,
             &mut stream,
-            settings.path(),
+            path,
             // Not `&mut deposit`: called through `&mut F`, the deposit stayed out of line.
             #[allow(clippy::redundant_closure)]
             #[inline(always)]

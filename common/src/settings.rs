@@ -171,9 +171,18 @@ impl RenderSettingsSpec {
             estimator: self.estimator,
             max_depth: self.max_depth,
             russian_roulette_after: RUSSIAN_ROULETTE_AFTER_BOUNCES,
+            horizon_m: horizon_m(&bins, &pulse),
         };
         Ok(RenderSettings { spec: self.clone(), bins, pulse, path })
     }
+}
+
+/// The optical length past which a path deposits nothing in `bins`: the
+/// window's end plus the pulse's tail, and two bins of margin so that no
+/// rounding in the deposit (whose table reaches one bin past the tail, with
+/// zero weights there) can make a cut path's light count.
+fn horizon_m(bins: &TimeBins, pulse: &Pulse) -> f64 {
+    (bins.end_s() + pulse.lag_s() + 2.0 * bins.dt_s()) * crate::SPEED_OF_LIGHT_M_PER_S
 }
 
 impl RenderSettings {

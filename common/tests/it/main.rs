@@ -7,6 +7,7 @@ mod determinism;
 mod estimators;
 mod extremes;
 mod gilded_digest;
+mod horizon;
 mod isa;
 mod meshes;
 mod mitsuba;
