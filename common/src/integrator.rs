@@ -121,9 +121,12 @@ pub fn trace_path(
         if depth == settings.max_depth {
             break;
         }
+        let point = hit.hit.point;
+        if scene.emitters_beyond(point, settings.horizon_m - length_m) {
+            break; // no light from here can arrive before the horizon
+        }
 
         let sp = ShadingPoint { wo: -ray.dir, normal: hit.hit.shading_normal };
-        let point = hit.hit.point;
 
         if estimator.samples_lights() && has_lights && object.material.has_diffuse_lobe() {
             // One light is picked without a draw (a dimension's hashes saved).

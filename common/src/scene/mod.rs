@@ -16,7 +16,7 @@ use crate::camera::Camera;
 use crate::filter::PixelFilter;
 use crate::material::Material;
 use crate::ray::Ray;
-use crate::shape::{Shape, ShapeHit};
+use crate::shape::{BoundingSphere, Shape, ShapeHit};
 use glam::DVec3;
 
 /// One validated object.
@@ -41,7 +41,15 @@ pub struct Scene {
     light_pick_pdf: Vec<f64>,
     /// The shapes again, in the layout the hit loops want.
     aggregate: Aggregate,
+    /// Spheres holding the emitters (one holding them all past
+    /// [`MAX_EMITTER_BOUNDS`]): no path delivers light from a point in
+    /// less optical length than its distance to them.
+    emitter_bounds: Vec<BoundingSphere>,
 }
+
+/// More emitters than this are bounded by one sphere holding them all, so
+/// the test of every path vertex against them stays a few operations.
+const MAX_EMITTER_BOUNDS: usize = 4;
 
 /// Where a ray meets the scene.
 #[derive(Debug, Clone, Copy)]
@@ -91,7 +99,19 @@ impl Scene {
             *last = 1.0;
         }
         let aggregate = Aggregate::new(objects.iter().map(|o| &o.shape));
-        Scene { spec, objects, lights, light_cdf, light_pick_pdf, aggregate }
+        let mut emitter_bounds: Vec<BoundingSphere> =
+            lights.iter().map(|&i| objects[i as usize].shape.bounding_sphere()).collect();
+        if emitter_bounds.len() > MAX_EMITTER_BOUNDS {
+            let (lo, hi) = emitter_bounds
+                .iter()
+                .fold((DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)), |(lo, hi), b| {
+                    (lo.min(b.center - b.radius_m), hi.max(b.center + b.radius_m))
+                });
+            let center = 0.5 * (lo + hi);
+            let radius_m = emitter_bounds.iter().map(|b| (b.center - center).length() + b.radius_m).fold(0.0, f64::max);
+            emitter_bounds = vec![BoundingSphere { center, radius_m }];
+        }
+        Scene { spec, objects, lights, light_cdf, light_pick_pdf, aggregate, emitter_bounds }
     }
 
     /// The light that `u` in [0, 1) picks, by power. `None` without emitters.
@@ -170,6 +190,14 @@ impl Scene {
     #[inline(always)] // in the wider copies of the tracer's loop (crate::isa)
     pub fn occluded(&self, ray: &Ray, t_max_m: f64, target: u32) -> bool {
         self.aggregate.any_hit(ray, t_max_m, target)
+    }
+
+    /// Whether every emitter lies farther than `reach_m` from `p`, so that
+    /// no path from `p` delivers light within that optical length (glass
+    /// only lengthens a path). True without emitters.
+    #[inline(always)] // in the wider copies of the tracer's loop (crate::isa)
+    pub fn emitters_beyond(&self, p: DVec3, reach_m: f64) -> bool {
+        self.emitter_bounds.iter().all(|b| b.farther_than(p, reach_m))
     }
 
     /// A lower bound on any path's arrival time: the straight distance from

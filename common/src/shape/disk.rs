@@ -35,6 +35,16 @@ impl Disk {
         self.area_m2
     }
 
+    /// The ellipse's largest distance from its centre, metres: the larger
+    /// singular value of its two axes (`to_world` of x and y), whatever
+    /// their lengths and angle.
+    pub fn outer_radius_m(&self) -> f64 {
+        let a = self.to_world.vector(DVec3::X);
+        let b = self.to_world.vector(DVec3::Y);
+        let (aa, bb, ab) = (a.dot(a), b.dot(b), a.dot(b));
+        (0.5 * (aa + bb + ((aa - bb) * (aa - bb) + 4.0 * ab * ab).sqrt())).sqrt()
+    }
+
     /// Axis-aligned bounds: the centre ± the ellipse's extent along each axis.
     pub fn bounds(&self) -> (DVec3, DVec3) {
         let a = self.to_world.vector(DVec3::X);

@@ -272,6 +272,21 @@ impl Shape {
         }
     }
 
+    /// A sphere holding the whole shape.
+    pub fn bounding_sphere(&self) -> BoundingSphere {
+        let of_box =
+            |(lo, hi): (DVec3, DVec3)| BoundingSphere { center: 0.5 * (lo + hi), radius_m: 0.5 * (hi - lo).length() };
+        match self {
+            Shape::Sphere(s) => BoundingSphere { center: s.center, radius_m: s.radius },
+            Shape::Quad(q) => BoundingSphere {
+                center: q.corner + 0.5 * (q.edge_u + q.edge_v),
+                radius_m: 0.5 * (q.edge_u + q.edge_v).length().max((q.edge_u - q.edge_v).length()),
+            },
+            Shape::Disk(d) => BoundingSphere { center: d.center(), radius_m: d.outer_radius_m() },
+            Shape::Mesh(m) => of_box(m.bounds()),
+        }
+    }
+
     /// A lower bound on the distance from `p` to any point of the shape, metres.
     pub fn distance_lower_bound_m(&self, p: DVec3) -> f64 {
         match self {
@@ -283,6 +298,23 @@ impl Shape {
                 (lo - p).max(p - hi).max(DVec3::ZERO).length()
             }
         }
+    }
+}
+
+/// A sphere that holds a shape: centre and radius in metres.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BoundingSphere {
+    pub center: DVec3,
+    pub radius_m: f64,
+}
+
+impl BoundingSphere {
+    /// Whether every point of the sphere lies farther than `reach_m` from
+    /// `p`, with a relative margin of 1e-9 for rounding. False for NaN.
+    #[inline(always)] // in the wider copies of the tracer's loop (crate::isa)
+    pub fn farther_than(&self, p: DVec3, reach_m: f64) -> bool {
+        let r = reach_m + self.radius_m;
+        r < 0.0 || (p - self.center).length_squared() > r * r * (1.0 + 1e-9)
     }
 }
 
@@ -434,7 +466,9 @@ mod tests {
 
     /// `sample_area` puts its points on the shape, with the emitting normal
     /// and a pdf of one over the area; a ray back along the normal from just
-    /// outside finds the surface there.
+    /// outside finds the surface there; and the shape's bounding sphere holds
+    /// them, some of them within 10 % of its surface (200 samples come that close to
+    /// a corner or the rim; a bound twice too large would fail).
     #[test]
     fn area_samples_lie_on_the_shape() {
         let sphere = Shape::Sphere(Sphere { center: DVec3::new(0.3, -0.2, 1.0), radius: 0.4 });
@@ -455,8 +489,13 @@ mod tests {
         );
         for shape in [sphere, quad, disk] {
             let mut stream = SampleStream::new(7, 0, 0);
+            let bound = shape.bounding_sphere();
+            let mut farthest = 0.0_f64;
             for _ in 0..200 {
                 let s = shape.sample_area(stream.next_2d());
+                let from_centre = (s.point - bound.center).length();
+                assert!(from_centre <= bound.radius_m * (1.0 + 1e-12), "{shape:?}: {} outside {bound:?}", s.point);
+                farthest = farthest.max(from_centre);
                 assert!((s.pdf_area * shape.area_m2() - 1.0).abs() < 1e-12, "{shape:?}");
                 assert!((s.normal.length() - 1.0).abs() < 1e-12, "{shape:?}");
                 let back = ray(s.point + s.normal * 1e-3, -s.normal);
@@ -465,6 +504,7 @@ mod tests {
                 assert!((hit.point - s.point).length() < 1e-9, "{shape:?}: {} vs {}", hit.point, s.point);
                 assert!((hit.normal - s.normal).length() < 1e-9, "{shape:?}: normal {} vs {}", hit.normal, s.normal);
             }
+            assert!(farthest > 0.9 * bound.radius_m, "{shape:?}: {bound:?} is loose ({farthest} m)");
         }
     }
 

@@ -17,6 +17,7 @@ use lux_common::pulse::arrival_s;
 use lux_common::pulse_kernel::DepositKernel;
 use lux_common::sampler::SampleStream;
 use lux_common::scene::Scene;
+use lux_common::scene::SceneSpec;
 use lux_common::settings::{PulseShape, RenderSettings, RenderSettingsSpec};
 
 /// What `paths` camera paths deposit into one pixel's bins × RGB, and how
@@ -49,9 +50,39 @@ fn trace(scene: &Scene, s: &RenderSettings, path: &PathSettings, paths: u64) -> 
 /// the pulse is emitted.
 const WINDOWS: [(f64, u32, f64); 3] = [(0.0, 200, 40.0), (3500.0, 50, 20.0), (-2000.0, 10, 40.0)];
 
+/// A floor and a back wall lit by a quad, a disk and a cube, and with
+/// `spheres` small sphere lights as well: past four emitters the scene
+/// bounds them by one sphere holding them all.
+fn lights_of_every_shape(spheres: usize) -> Scene {
+    let mut objects = vec![
+        r#"{"shape": {"type": "quad", "corner": [-1, 0, -1], "edge_u": [0, 0, 2], "edge_v": [2, 0, 0]}, "material": {"type": "lambertian", "albedo": [0.8, 0.8, 0.8]}}"#.to_string(),
+        r#"{"shape": {"type": "quad", "corner": [-1, 0, -0.5], "edge_u": [2, 0, 0], "edge_v": [0, 1, 0]}, "material": {"type": "lambertian", "albedo": [0.6, 0.7, 0.8]}}"#.to_string(),
+        r#"{"shape": {"type": "quad", "corner": [-0.3, 0.6, -0.3], "edge_u": [0.2, 0, 0], "edge_v": [0, 0, 0.2]}, "material": {"type": "emitter", "radiance": [20, 20, 20]}}"#.to_string(),
+        r#"{"shape": {"type": "disk", "to_world": [[0.08, 0, 0, 0.3], [0, 0.08, 0, 0.3], [0, 0, 0.08, -0.45], [0, 0, 0, 1]]}, "material": {"type": "emitter", "radiance": [10, 30, 10]}}"#.to_string(),
+        r#"{"shape": {"type": "cube", "to_world": [[0.04, 0, 0, 0], [0, 0.04, 0, 0.2], [0, 0, 0.04, -0.2], [0, 0, 0, 1]]}, "material": {"type": "emitter", "radiance": [30, 10, 10]}}"#.to_string(),
+    ];
+    for k in 0..spheres {
+        objects.push(format!(
+            r#"{{"shape": {{"type": "sphere", "center": [{}, 0.1, 0.1], "radius": 0.02}}, "material": {{"type": "emitter", "radiance": [40, 40, 10]}}}}"#,
+            -0.4 + 0.2 * k as f64
+        ));
+    }
+    let json = format!(
+        r#"{{"camera": {{"look_from": [0, 0.3, 0.8], "look_at": [0, 0.25, 0], "up": [0, 1, 0], "vfov_deg": 60}}, "objects": [{}]}}"#,
+        objects.join(",")
+    );
+    SceneSpec::parse(&json).expect("valid scene")
+}
+
 #[test]
 fn paths_ended_at_the_horizon_deposit_the_same_bits() {
-    for (name, scene) in [("gilded room", Scene::gilded_room()), ("closed box", closed_box())] {
+    let scenes = [
+        ("gilded room", Scene::gilded_room()),
+        ("closed box", closed_box()),
+        ("three lights of other shapes", lights_of_every_shape(0)),
+        ("five lights", lights_of_every_shape(2)),
+    ];
+    for (name, scene) in scenes {
         for estimator in [Estimator::Nee, Estimator::Connect, Estimator::Brute] {
             // σ 0.05 ps against 20–40 ps bins is the direct sum's Gaussian, not the table's.
             for (pulse, sigma_ps) in [
