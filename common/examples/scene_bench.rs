@@ -2,9 +2,9 @@
 //! 1 M-triangle terrain, with the terrain's BVH build time and memory:
 //! `cargo run --release -p lux-common --example scene_bench -- [rounds] [spp]`.
 //!
-//! Each scene renders 320 × 240 at `spp` (default 4) with NEE and the
-//! default bins, all cores; the rounds alternate the scenes and the median
-//! is printed.
+//! Each scene renders 320 × 240 at `spp` (default 4) with NEE, in a window
+//! of bins that holds its light, on all cores; the rounds alternate the
+//! scenes and the median is printed.
 
 #[path = "../tests/it/terrain.rs"]
 mod terrain;
@@ -27,8 +27,9 @@ impl AssetResolver for Bytes {
     }
 }
 
-fn paths_per_second(scene: &Scene, spp: u64) -> f64 {
-    let s = RenderSettingsSpec { width: 320, height: 240, spp, ..Default::default() }.validate().expect("valid");
+/// `window`'s bins and pulse at 320 × 240 × `spp`.
+fn paths_per_second(scene: &Scene, window: &RenderSettingsSpec, spp: u64) -> f64 {
+    let s = RenderSettingsSpec { width: 320, height: 240, spp, ..window.clone() }.validate().expect("valid");
     let unit = Unit {
         index: 0,
         tile: TileRect { x0: 0, y0: 0, width: 320, height: 240 },
@@ -88,14 +89,31 @@ fn main() {
         (bvh_bytes + mesh_bytes) as f64 / (1 << 20) as f64
     );
 
-    let cornell = lux_common::scene_file::load(&root.join("cornell-box.xml"), &BTreeMap::new()).expect("loads");
-    let cornell = cornell.scene.validate_with(&cornell.assets()).expect("valid");
+    // Each scene in a window that holds its light: paths are traced only as
+    // far as light can still reach the window (the horizon), so in a window
+    // that ends before the light arrives they end at once. The gilded room
+    // has the default window; the Cornell box its file's film (300 bins from
+    // 10 ns); the terrain the default 200 bins from its first light (6.4 ns,
+    // the sun seen directly).
+    let loaded = lux_common::scene_file::load(&root.join("cornell-box.xml"), &BTreeMap::new()).expect("loads");
+    let cornell = loaded.scene.validate_with(&loaded.assets()).expect("valid");
+    let cornell_window = loaded.defaults.apply_to(&RenderSettingsSpec::default());
     let gilded = Scene::gilded_room();
-    let scenes = [("gilded room", &gilded), ("Cornell box", &cornell), ("1 M-triangle terrain", &terrain)];
+    let default_window = RenderSettingsSpec::default();
+    let dt_s = default_window.dt_ps * 1e-12;
+    let terrain_window = RenderSettingsSpec {
+        t0_ps: (terrain.earliest_arrival_s() / dt_s).floor() * default_window.dt_ps,
+        ..default_window.clone()
+    };
+    let scenes = [
+        ("gilded room", &gilded, &default_window),
+        ("Cornell box", &cornell, &cornell_window),
+        ("1 M-triangle terrain", &terrain, &terrain_window),
+    ];
     let mut rates: Vec<Vec<f64>> = vec![Vec::new(); scenes.len()];
     for _ in 0..rounds {
-        for (k, (_, scene)) in scenes.iter().enumerate() {
-            rates[k].push(paths_per_second(scene, spp));
+        for (k, (_, scene, window)) in scenes.iter().enumerate() {
+            rates[k].push(paths_per_second(scene, window, spp));
         }
     }
     // The gilded room's closest-hit queries, BVH against the linear scan it
@@ -118,7 +136,7 @@ fn main() {
         );
     }
     let base = median(rates[0].clone());
-    for (k, (name, _)) in scenes.iter().enumerate() {
+    for (k, (name, _, _)) in scenes.iter().enumerate() {
         let m = median(rates[k].clone());
         println!(
             "{name}: {:.3} M paths/s (rounds {:.3?}), {:.0} % of the gilded room",
