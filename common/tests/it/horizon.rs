@@ -1,13 +1,15 @@
-//! A path ended at the horizon (its optical length past the window's end and the pulse's tail) loses no light in the window.
+//! A path ended at the horizon (past the window's end and the pulse's tail, itself or by its distance to the emitters) loses no light in the window.
 //!
 //! The integrator stops a path once its optical length passes
-//! `PathSettings::horizon_m`, and skips a shadow ray or connection whose
-//! light would arrive past it. That must not change one bit of the volume:
-//! the same paths traced to their end (an infinite horizon) deposit the
-//! same values, for every estimator, pulse and kernel (the Gaussian's table
-//! and its direct sum), in windows that cut most paths and in one that ends
-//! before any light can arrive. And the comparison can fail: a horizon at
-//! the window's end, without the pulse's tail, loses light.
+//! `PathSettings::horizon_m`, or once that length plus its distance to
+//! every emitter's bounding sphere does, and skips a shadow ray or
+//! connection whose light would arrive past it. That must not change one
+//! bit of the volume: the same paths traced to their end (an infinite
+//! horizon) deposit the same values, for every estimator, pulse and kernel
+//! (the Gaussian's table and its direct sum), for lights of every shape, in
+//! windows that cut most paths and in one that ends before any light can
+//! arrive. And the comparison can fail: a horizon at the window's end,
+//! without the pulse's tail, loses light.
 
 use crate::support::{closed_box, settings};
 use glam::DVec3;
@@ -16,8 +18,7 @@ use lux_common::integrator::trace_path;
 use lux_common::pulse::arrival_s;
 use lux_common::pulse_kernel::DepositKernel;
 use lux_common::sampler::SampleStream;
-use lux_common::scene::Scene;
-use lux_common::scene::SceneSpec;
+use lux_common::scene::{Scene, SceneSpec};
 use lux_common::settings::{PulseShape, RenderSettings, RenderSettingsSpec};
 
 /// What `paths` camera paths deposit into one pixel's bins × RGB, and how
