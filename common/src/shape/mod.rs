@@ -272,7 +272,11 @@ impl Shape {
         }
     }
 
-    /// A sphere holding the whole shape.
+    /// A sphere holding the whole shape: what the tracer's loop tests each
+    /// vertex against ([`crate::scene::Scene::emitters_beyond`]), without a
+    /// square root. [`Shape::distance_lower_bound_m`] is not used there: for
+    /// a quad or disk it is the distance to the plane, zero all over the
+    /// ceiling around a ceiling light.
     pub fn bounding_sphere(&self) -> BoundingSphere {
         let of_box =
             |(lo, hi): (DVec3, DVec3)| BoundingSphere { center: 0.5 * (lo + hi), radius_m: 0.5 * (hi - lo).length() };

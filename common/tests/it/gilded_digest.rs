@@ -11,9 +11,11 @@
 //! 2026-12-24, when a scene of one light stopped drawing a number to pick it
 //! (each later draw one dimension earlier) and a sphere light's sampled
 //! direction and normal were built unit instead of normalised (a few ulps);
-//! the same tests and tolerances hold. Connect's was added later that day,
-//! from the build before its light vertex was compiled into the wider
-//! copies of the tracer (the same bits before and after).
+//! the same tests and tolerances hold. Connect's was added later that day
+//! (the same bits with its light vertex forced inline, since reverted).
+//! All three stayed the same when paths began to end at the window's
+//! horizon, which the default 8 ns window puts within reach of these paths
+//! (37 % of NEE's deposits in the horizon test's default window fell after it).
 
 use crate::support::{full_frame, settings};
 use lux_common::estimator::Estimator;
